@@ -1,0 +1,171 @@
+"""The ``ucgr`` command line. One flag per Config field, generated from the dataclass.
+
+Every user error (unknown task, setting out of range, bad config file, ...) is a one-line message
+on stderr and exit code 2, raised before anything is compiled.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from dataclasses import MISSING, fields
+from pathlib import Path
+
+import click
+
+from ucgr.config import Config, ConfigError, SETTINGS, from_dict, validate
+
+
+def _flag_type(f):
+    meta = f.metadata
+    if meta["choices"]:
+        return click.Choice(meta["choices"])
+    t = str(f.type)
+    if "bool" in t:
+        return None
+    if "int" in t:
+        return click.INT
+    if "float" in t:
+        return click.FLOAT
+    return click.STRING
+
+
+def config_options(func):
+    """Decorate a command with one option per Config field."""
+    for f in reversed(fields(Config)):
+        if not f.metadata.get("cli", True):
+            continue
+        name = f.name.replace("_", "-")
+        default = f.default if f.default is not MISSING else None
+        help_ = f.metadata["help"]
+        if _flag_type(f) is None:
+            func = click.option(f"--{name}/--no-{name}", f.name, default=default, show_default=True, help=help_)(func)
+        else:
+            func = click.option(f"--{name}", f.name, type=_flag_type(f), default=default,
+                                show_default=default is not None, help=help_)(func)
+    return func
+
+
+def load_config_file(path: str) -> dict:
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"config file not found: {path}")
+    text = p.read_text()
+    try:
+        if p.suffix == ".toml":
+            import tomllib
+
+            data = tomllib.loads(text)
+        elif p.suffix in (".yaml", ".yml"):
+            import yaml
+
+            data = yaml.safe_load(text) or {}
+        elif p.suffix == ".json":
+            data = json.loads(text)
+        else:
+            raise ConfigError(f"config file must be .toml, .yaml, .yml or .json: {path}")
+    except ConfigError:
+        raise
+    except Exception as e:  # a parse error of any of the three formats
+        msg = str(e).splitlines()[0] if str(e) else type(e).__name__
+        raise ConfigError(f"cannot parse {path}: {msg}") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"config file {path} must hold a mapping of settings")
+    return data
+
+
+def build_config(ctx: click.Context, kwargs: dict, config_file: str | None) -> Config:
+    """File settings first, then every flag the user typed on top; then validate."""
+    merged = load_config_file(config_file) if config_file else {}
+    cfg = from_dict(merged)
+    typed = {k: v for k, v in kwargs.items()
+             if k in SETTINGS and ctx.get_parameter_source(k) == click.core.ParameterSource.COMMANDLINE}
+    cfg = cfg.replace(**typed)
+    return validate(cfg)
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 110})
+def cli():
+    """ucgr: unsupervised goal-conditioned RL with contrastive critics (UCGR, CRL, MEGA)."""
+
+
+@cli.command()
+@click.option("--config", "config_file", type=str, default=None, help="TOML/YAML/JSON file of settings (flags override it)")
+@click.option("--quiet", is_flag=True, help="no progress bar")
+@config_options
+@click.pass_context
+def train(ctx, config_file, quiet, **kwargs):
+    """Train one agent and write a run directory (config, metrics, curriculum frames, parameters)."""
+    cfg = build_config(ctx, kwargs, config_file)
+    from ucgr.runner import run
+
+    result = run(cfg, progress=not quiet)
+    last = result.rows[-1]
+    click.echo(f"done: {result.env_steps:,} steps in {result.wall_time:.0f}s "
+               f"(first update after {result.compile_time:.1f}s); "
+               f"easy success {last['easy/success']:.3f}, hard success {last['hard/success']:.3f}")
+    click.echo(f"results in {result.run_dir}")
+
+
+@cli.command()
+def envs():
+    """List every task with its goal spaces and evaluation sets."""
+    from ucgr.envs import TASKS, make
+
+    for name, (desc, spaces) in TASKS.items():
+        if name.endswith("-custom"):
+            click.echo(f"{name:22s} goals: {', '.join(spaces):15s} {desc}")
+            continue
+        t = make(name, spaces[0])
+        sets = ", ".join(f"{k} ({len(v)} goals)" for k, v in t.eval_goals.items())
+        click.echo(f"{name:22s} goals: {', '.join(spaces):15s} eval: {sets}; "
+                   f"episode {t.episode_length} steps; {desc}")
+
+
+@cli.command()
+@click.argument("run_dir", type=click.Path(file_okay=False))
+@click.option("--fps", type=click.FloatRange(min=0.1), default=2.0, show_default=True)
+@click.option("--out", type=click.Path(dir_okay=False), default=None, help="GIF path (default RUN_DIR/curriculum.gif)")
+def curriculum(run_dir, fps, out):
+    """Assemble a run's curriculum frames into one animated GIF."""
+    from ucgr.plots import curriculum_gif
+
+    try:
+        path = curriculum_gif(Path(run_dir), out, fps)
+    except FileNotFoundError as e:
+        raise ConfigError(str(e)) from None
+    click.echo(f"wrote {path}")
+
+
+@cli.command()
+@click.argument("run_dir", type=click.Path(exists=True, file_okay=False))
+def plot(run_dir):
+    """Draw a run's training curves (success, maintenance, distance) to RUN_DIR/curves.png."""
+    from ucgr.plots import training_curves
+
+    p = Path(run_dir) / "metrics.jsonl"
+    if not p.is_file():
+        raise ConfigError(f"no metrics.jsonl in {run_dir}")
+    rows = [json.loads(line) for line in p.read_text().splitlines() if line.strip()]
+    if not rows:
+        raise ConfigError(f"{p} holds no rows yet")
+    training_curves(rows, Path(run_dir) / "curves.png", title=Path(run_dir).name)
+    click.echo(f"wrote {Path(run_dir) / 'curves.png'}")
+
+
+def main(argv=None):
+    try:
+        cli.main(args=argv, prog_name="ucgr", standalone_mode=False)
+    except (ConfigError, click.UsageError, click.BadParameter) as e:
+        msg = e.format_message() if isinstance(e, click.ClickException) else str(e)
+        click.echo(f"ucgr: error: {' '.join(msg.split())}", err=True)
+        sys.exit(2)
+    except click.exceptions.Abort:
+        click.echo("ucgr: interrupted", err=True)
+        sys.exit(130)
+    except click.exceptions.Exit as e:
+        sys.exit(e.exit_code)
+
+
+if __name__ == "__main__":
+    main()

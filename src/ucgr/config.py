@@ -1,0 +1,192 @@
+"""Every setting of a training run, its default, its range, and validation.
+
+One frozen dataclass is the single source of truth: the command line builds one flag per field
+from it, configuration files use the same keys, and ``validate`` checks every field before any
+JAX compilation happens, so bad input costs the user nothing.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import json
+from dataclasses import dataclass, field, fields
+from typing import Any, Optional
+
+METHODS = ("ucgr", "crl", "mega")
+GOAL_SPACES = ("substate", "full")
+ENERGIES = ("l2", "dot")
+EVAL_SETS = ("easy", "hard")
+UCGR_CANDIDATES = ("batch", "buffer")
+
+
+class ConfigError(ValueError):
+    """Bad user input: reported as one line, exit code 2."""
+
+
+def _s(default, help, *, lo=None, hi=None, lo_open=False, choices=None, cli=True):
+    """A setting: default, help text, and the range or choices it must lie in."""
+    meta = {"help": help, "lo": lo, "hi": hi, "lo_open": lo_open, "choices": choices, "cli": cli}
+    return field(default=default, metadata=meta)
+
+
+@dataclass(frozen=True)
+class Config:
+    # --- task -------------------------------------------------------------------------------
+    env: str = _s("pointmaze-u", "task name (see `ucgr envs`)")
+    goal: str = _s("substate", "goal space", choices=GOAL_SPACES)
+    maze: Optional[str] = _s(None, "text file with your own maze layout (pointmaze-custom)")
+    success_radius: float = _s(0.25, "point maze: success if x-y within this many cells", lo=0.0, lo_open=True)
+    episode_length: int = _s(0, "time limit per episode in steps (0: the task's default)", lo=0)
+    # --- run --------------------------------------------------------------------------------
+    method: str = _s("ucgr", "goal-selection strategy", choices=METHODS)
+    steps: int = _s(1_000_000, "total environment steps (all parallel envs together)", lo=1)
+    seed: int = _s(0, "random seed", lo=0)
+    num_envs: int = _s(256, "parallel training environments", lo=1)
+    unroll_length: int = _s(16, "environment steps per env between rounds of updates", lo=1)
+    updates_per_round: int = _s(16, "gradient updates per round", lo=1)
+    prefill_steps: int = _s(25_600, "environment steps of random actions before learning (Alg. 1, line 2)", lo=0)
+    buffer_size: int = _s(1_000_000, "replay capacity in transitions (first in, first out)", lo=1)
+    num_evals: int = _s(20, "evaluations during training (evenly spaced)", lo=1)
+    eval_episodes: int = _s(128, "evaluation episodes per evaluation set", lo=1)
+    desired: str = _s("easy", "crl: the evaluation set it trains on", choices=EVAL_SETS)
+    # --- contrastive RL ---------------------------------------------------------------------
+    batch_size: int = _s(256, "critic/actor batch size (K)", lo=2)
+    hidden: int = _s(256, "hidden units per layer", lo=1)
+    layers: int = _s(2, "hidden layers per network", lo=1)
+    repr_dim: int = _s(64, "representation size of phi(s,a) and psi(g)", lo=1)
+    energy: str = _s("l2", "critic energy f = E(phi, psi): negative L2 distance or dot product", choices=ENERGIES)
+    layer_norm: bool = _s(False, "layer normalisation in the encoders")
+    critic_lr: float = _s(3e-4, "critic learning rate", lo=0.0, lo_open=True)
+    actor_lr: float = _s(3e-4, "actor learning rate", lo=0.0, lo_open=True)
+    alpha_lr: float = _s(3e-4, "entropy-temperature learning rate", lo=0.0, lo_open=True)
+    gamma: float = _s(0.99, "discount of the future-goal distribution", lo=0.0, hi=1.0, lo_open=True)
+    logsumexp_coef: float = _s(0.1, "coefficient of the squared-logsumexp regulariser", lo=0.0)
+    target_entropy: Optional[float] = _s(None, "entropy target (default: -action_dim)")
+    # --- goal strategies --------------------------------------------------------------------
+    ucgr_candidates: str = _s("batch", "ucgr: score the last critic batch's positives, or a fresh buffer sample", choices=UCGR_CANDIDATES)
+    ucgr_subset: int = _s(16, "ucgr: candidates each starting environment takes the argmin over", lo=1)
+    mega_kde_samples: int = _s(10_000, "mega: achieved goals the KDE is fitted on", lo=2)
+    mega_candidates: int = _s(500, "mega: candidate goals per starting environment", lo=1)
+    mega_bandwidth: float = _s(0.1, "mega: KDE bandwidth on standardised goals", lo=0.0, lo_open=True)
+    mega_refit_every: int = _s(16, "mega: refit the KDE every this many rounds", lo=1)
+    mega_q_cutoff: Optional[float] = _s(None, "mega: drop candidates whose critic value from the start is below this")
+    # --- output -----------------------------------------------------------------------------
+    run_dir: Optional[str] = _s(None, "output directory (default: runs/<date>-<env>-<method>-s<seed>)")
+
+    # ---------------------------------------------------------------------------------------
+    def replace(self, **kw) -> "Config":
+        return dataclasses.replace(self, **kw)
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), indent=2)
+
+    # Derived sizes: the loop is organised in rounds of `unroll_length` steps of every env.
+    @property
+    def steps_per_round(self) -> int:
+        return self.num_envs * self.unroll_length
+
+    @property
+    def rounds_per_eval(self) -> int:
+        return max(1, (self.steps - self.prefill_steps) // (self.steps_per_round * self.num_evals))
+
+    @property
+    def prefill_rounds(self) -> int:
+        return -(-self.prefill_steps // self.steps_per_round)  # ceil
+
+
+SETTINGS = {f.name: f for f in fields(Config)}
+
+
+def closest(name: str, options) -> str:
+    match = difflib.get_close_matches(name, list(options), n=1, cutoff=0.5)
+    return f" (did you mean '{match[0]}'?)" if match else ""
+
+
+def from_dict(d: dict) -> Config:
+    """Build a Config from a mapping (a config file or keyword arguments); reject unknown keys."""
+    kw = {}
+    for k, v in d.items():
+        key = k.replace("-", "_")
+        if key not in SETTINGS:
+            raise ConfigError(f"unknown setting '{k}'{closest(key, SETTINGS)}")
+        kw[key] = _coerce(key, v)
+    return Config(**kw)
+
+
+def _coerce(key: str, v: Any) -> Any:
+    f = SETTINGS[key]
+    typ = f.type if isinstance(f.type, str) else str(f.type)
+    if v is None:
+        return None
+    try:
+        if typ.startswith("bool"):
+            if isinstance(v, str):
+                if v.lower() in ("1", "true", "yes", "on"):
+                    return True
+                if v.lower() in ("0", "false", "no", "off"):
+                    return False
+                raise ValueError
+            return bool(v)
+        if "int" in typ:
+            if isinstance(v, float) and not v.is_integer():
+                raise ValueError
+            if isinstance(v, bool):
+                raise ValueError
+            return int(v)
+        if "float" in typ:
+            if isinstance(v, bool):
+                raise ValueError
+            return float(v)
+        return str(v)
+    except (TypeError, ValueError):
+        kind = typ.replace("Optional[", "").rstrip("]")
+        raise ConfigError(f"setting '{key}' must be {kind}, got {v!r}") from None
+
+
+def validate(cfg: Config) -> Config:
+    """Check every setting against its range, then the settings against each other and the task.
+
+    Raises ConfigError with a one-line message. Runs before anything is compiled.
+    """
+    for f in fields(cfg):
+        v = getattr(cfg, f.name)
+        m = f.metadata
+        if v is None:
+            continue
+        if m["choices"] is not None and v not in m["choices"]:
+            raise ConfigError(f"{f.name} must be one of {', '.join(m['choices'])}; got '{v}'")
+        lo, hi = m["lo"], m["hi"]
+        if lo is not None and (v <= lo if m["lo_open"] else v < lo):
+            rel = ">" if m["lo_open"] else ">="
+            raise ConfigError(f"{f.name} must be {rel} {lo}; got {v}")
+        if hi is not None and v > hi:
+            raise ConfigError(f"{f.name} must be <= {hi}; got {v}")
+    if cfg.gamma >= 1.0:
+        raise ConfigError(f"gamma must be < 1; got {cfg.gamma}")
+    if cfg.batch_size > cfg.buffer_size:
+        raise ConfigError(f"batch_size ({cfg.batch_size}) is larger than buffer_size ({cfg.buffer_size})")
+    if cfg.buffer_size < 2 * cfg.steps_per_round:
+        raise ConfigError(
+            f"buffer_size ({cfg.buffer_size}) must hold at least two rounds of "
+            f"num_envs*unroll_length = {2 * cfg.steps_per_round} transitions")
+    if cfg.prefill_steps < cfg.batch_size:
+        raise ConfigError(f"prefill_steps ({cfg.prefill_steps}) must be at least batch_size ({cfg.batch_size})")
+    need = cfg.prefill_steps + cfg.steps_per_round * cfg.num_evals
+    if cfg.steps < need:
+        raise ConfigError(
+            f"steps ({cfg.steps}) too few for {cfg.num_evals} evaluations: need at least prefill_steps + "
+            f"num_evals*num_envs*unroll_length = {need}")
+    if cfg.ucgr_candidates == "batch" and cfg.ucgr_subset > cfg.batch_size:
+        raise ConfigError(f"ucgr_subset ({cfg.ucgr_subset}) is larger than the candidate batch ({cfg.batch_size})")
+    if cfg.mega_candidates > cfg.mega_kde_samples:
+        raise ConfigError(
+            f"mega_candidates ({cfg.mega_candidates}) is larger than mega_kde_samples ({cfg.mega_kde_samples})")
+    # The task itself (name, goal space, maze file) is checked by the registry, also without compiling.
+    from ucgr.envs import check_task
+
+    check_task(cfg)
+    return cfg

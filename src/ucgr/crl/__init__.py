@@ -1,0 +1,1 @@
+"""Contrastive RL backbone: networks, losses, and the trajectory replay buffer."""

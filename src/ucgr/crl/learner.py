@@ -1,0 +1,146 @@
+"""The CRL learner: parameters, optimiser states, one update step, and acting.
+
+Critic, actor and temperature gradients are all taken at the same (pre-update) parameters from
+one batch; the actor treats the critic as fixed. Continuous actions use a tanh-Gaussian; discrete
+ones a categorical whose expectation and entropy are exact over the action set.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import optax
+
+from ucgr.crl import losses
+from ucgr.crl.buffer import Batch
+from ucgr.crl.networks import CategoricalActor, Critic, GaussianActor, energy, gaussian_sample, paired_energy
+
+
+class LearnerState(NamedTuple):
+    critic: dict
+    actor: dict
+    log_alpha: jax.Array
+    critic_opt: optax.OptState
+    actor_opt: optax.OptState
+    alpha_opt: optax.OptState
+
+
+class Learner:
+    """Networks and optimisers for one task and config; all methods are pure."""
+
+    def __init__(self, cfg, task):
+        hidden = (cfg.hidden,) * cfg.layers
+        self.cfg, self.task = cfg, task
+        self.discrete = task.discrete
+        self.critic_net = Critic(hidden, cfg.repr_dim, cfg.layer_norm)
+        self.actor_net = (CategoricalActor(hidden, task.action_dim) if task.discrete
+                          else GaussianActor(hidden, task.action_dim))
+        self.critic_tx = optax.adam(cfg.critic_lr)
+        self.actor_tx = optax.adam(cfg.actor_lr)
+        self.alpha_tx = optax.adam(cfg.alpha_lr)
+        if cfg.target_entropy is not None:
+            self.target_entropy = cfg.target_entropy
+        elif task.discrete:
+            # A fraction of the maximum entropy log(A), as is usual for discrete SAC.
+            self.target_entropy = 0.5 * float(jnp.log(task.action_dim))
+        else:
+            self.target_entropy = -float(task.action_dim)
+
+    def _action_in(self, action):
+        return jax.nn.one_hot(action, self.task.action_dim) if self.discrete else action
+
+    def init(self, key) -> LearnerState:
+        kc, ka = jax.random.split(key)
+        t = self.task
+        obs = jnp.zeros((1, t.obs_dim))
+        goal = jnp.zeros((1, t.goal_dim))
+        act = jnp.zeros((1, t.action_dim))
+        critic = self.critic_net.init(kc, obs, act, goal)
+        actor = self.actor_net.init(ka, obs, goal)
+        log_alpha = jnp.zeros(())
+        return LearnerState(critic, actor, log_alpha, self.critic_tx.init(critic),
+                            self.actor_tx.init(actor), self.alpha_tx.init(log_alpha))
+
+    # --- critic -----------------------------------------------------------------------------
+    def encode_sa(self, critic, obs, action):
+        return self.critic_net.apply(critic, obs, self._action_in(action), method=Critic.encode_sa)
+
+    def encode_sa_raw(self, critic, obs, action_in):
+        return self.critic_net.apply(critic, obs, action_in, method=Critic.encode_sa)
+
+    def encode_g(self, critic, goal):
+        return self.critic_net.apply(critic, goal, method=Critic.encode_g)
+
+    def critic_loss(self, critic, batch: Batch):
+        sa = self.encode_sa(critic, batch.obs, batch.action)
+        g = self.encode_g(critic, batch.goal)
+        logits = energy(sa, g, self.cfg.energy)
+        loss, aux = losses.infonce_loss(logits, self.cfg.logsumexp_coef)
+        aux["sa_repr"] = sa
+        return loss, aux
+
+    # --- actor ------------------------------------------------------------------------------
+    def actor_loss(self, actor, critic, log_alpha, batch: Batch, key):
+        alpha = jnp.exp(log_alpha)
+        g_repr = self.encode_g(critic, batch.goal)
+        if self.discrete:
+            logits_pi = self.actor_net.apply(actor, batch.obs, batch.goal)
+            k, a = batch.obs.shape[0], self.task.action_dim
+            eye = jnp.broadcast_to(jnp.eye(a), (k, a, a)).reshape(k * a, a)
+            obs_rep = jnp.repeat(batch.obs, a, axis=0)
+            sa_all = self.encode_sa_raw(critic, obs_rep, eye)
+            q_all = paired_energy(sa_all, jnp.repeat(g_repr, a, axis=0), self.cfg.energy).reshape(k, a)
+            loss, entropy = losses.discrete_actor_loss(q_all, logits_pi, alpha)
+        else:
+            mean, log_std = self.actor_net.apply(actor, batch.obs, batch.goal)
+            action, logp = gaussian_sample(mean, log_std, key)
+            q = paired_energy(self.encode_sa_raw(critic, batch.obs, action), g_repr, self.cfg.energy)
+            loss = losses.continuous_actor_loss(q, logp, alpha)
+            entropy = -logp
+        return loss, entropy
+
+    # --- one update -------------------------------------------------------------------------
+    def update(self, state: LearnerState, batch: Batch, key):
+        (c_loss, aux), c_grad = jax.value_and_grad(self.critic_loss, has_aux=True)(state.critic, batch)
+        critic_fixed = jax.lax.stop_gradient(state.critic)
+        (a_loss, entropy), a_grad = jax.value_and_grad(self.actor_loss, has_aux=True)(
+            state.actor, critic_fixed, state.log_alpha, batch, key)
+        al_loss, al_grad = jax.value_and_grad(losses.alpha_loss)(state.log_alpha, entropy, self.target_entropy)
+
+        c_upd, critic_opt = self.critic_tx.update(c_grad, state.critic_opt, state.critic)
+        a_upd, actor_opt = self.actor_tx.update(a_grad, state.actor_opt, state.actor)
+        al_upd, alpha_opt = self.alpha_tx.update(al_grad, state.alpha_opt, state.log_alpha)
+        new = LearnerState(optax.apply_updates(state.critic, c_upd), optax.apply_updates(state.actor, a_upd),
+                           optax.apply_updates(state.log_alpha, al_upd), critic_opt, actor_opt, alpha_opt)
+        metrics = {
+            "critic_loss": c_loss, "actor_loss": a_loss, "alpha_loss": al_loss,
+            "alpha": jnp.exp(state.log_alpha), "entropy": jnp.mean(entropy),
+            "critic_nce": aux["critic_nce"], "critic_reg": aux["critic_reg"],
+            "accuracy": aux["accuracy"], "logits_pos": aux["logits_pos"], "logits_neg": aux["logits_neg"],
+            "grad_norm_critic": optax.global_norm(c_grad), "grad_norm_actor": optax.global_norm(a_grad),
+        }
+        # Column logsumexps of this batch's logits: UCGR scores its positives with them.
+        side = {"column_lse": aux["column_lse"], "sa_repr": aux["sa_repr"]}
+        return new, metrics, side
+
+    # --- acting -----------------------------------------------------------------------------
+    def act(self, actor, obs, goal, key, deterministic: bool = False):
+        out = self.actor_net.apply(actor, obs, goal)
+        if self.discrete:
+            return jnp.argmax(out, -1) if deterministic else jax.random.categorical(key, out)
+        mean, log_std = out
+        if deterministic:
+            return jnp.tanh(mean)
+        return gaussian_sample(mean, log_std, key)[0]
+
+    def random_action(self, key, n: int):
+        if self.discrete:
+            return jax.random.randint(key, (n,), 0, self.task.action_dim)
+        return jax.random.uniform(key, (n, self.task.action_dim), minval=-1.0, maxval=1.0)
+
+    def critic_value(self, state: LearnerState, obs, goal):
+        """f(s, pi_det(s, g), g) for rows of obs and goals (MEGA's Q-cutoff, pictures)."""
+        a = self.act(state.actor, obs, goal, None, deterministic=True)
+        return paired_energy(self.encode_sa(state.critic, obs, a), self.encode_g(state.critic, goal), self.cfg.energy)

@@ -1,0 +1,103 @@
+"""Encoders phi(s, a), psi(g), the critic energy, and the actors (tanh-Gaussian, categorical)."""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+
+
+class MLP(nn.Module):
+    hidden: Sequence[int]
+    out: int
+    layer_norm: bool = False
+
+    @nn.compact
+    def __call__(self, x):
+        for h in self.hidden:
+            x = nn.Dense(h, kernel_init=nn.initializers.lecun_uniform())(x)
+            if self.layer_norm:
+                x = nn.LayerNorm()(x)
+            x = nn.swish(x)
+        return nn.Dense(self.out, kernel_init=nn.initializers.lecun_uniform())(x)
+
+
+class Critic(nn.Module):
+    """Two encoders; the critic is energy(phi(s, a), psi(g)). Kept in one module so one
+    parameter tree and one optimiser serve both, as in the CRL papers."""
+    hidden: Sequence[int]
+    repr_dim: int
+    layer_norm: bool = False
+
+    def setup(self):
+        self.phi = MLP(self.hidden, self.repr_dim, self.layer_norm)
+        self.psi = MLP(self.hidden, self.repr_dim, self.layer_norm)
+
+    def __call__(self, obs, action, goal):
+        return self.encode_sa(obs, action), self.encode_g(goal)
+
+    def encode_sa(self, obs, action):
+        return self.phi(jnp.concatenate([obs, action], -1))
+
+    def encode_g(self, goal):
+        return self.psi(goal)
+
+
+def energy(sa_repr, g_repr, kind: str):
+    """Pairwise critic values: (K, d) x (M, d) -> (K, M) logits matrix."""
+    if kind == "dot":
+        return sa_repr @ g_repr.T
+    if kind == "l2":
+        # -||phi - psi||_2; the small epsilon keeps the gradient finite at zero distance.
+        d2 = jnp.sum((sa_repr[:, None, :] - g_repr[None, :, :]) ** 2, -1)
+        return -jnp.sqrt(d2 + 1e-12)
+    raise ValueError(f"unknown energy {kind}")
+
+
+def paired_energy(sa_repr, g_repr, kind: str):
+    """Row-wise critic values f(s_i, a_i, g_i): (K, d) x (K, d) -> (K,)."""
+    if kind == "dot":
+        return jnp.sum(sa_repr * g_repr, -1)
+    if kind == "l2":
+        return -jnp.sqrt(jnp.sum((sa_repr - g_repr) ** 2, -1) + 1e-12)
+    raise ValueError(f"unknown energy {kind}")
+
+
+LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
+
+
+class GaussianActor(nn.Module):
+    """pi(a | s, g): a tanh-squashed Gaussian."""
+    hidden: Sequence[int]
+    action_dim: int
+
+    @nn.compact
+    def __call__(self, obs, goal):
+        out = MLP(self.hidden, 2 * self.action_dim)(jnp.concatenate([obs, goal], -1))
+        mean, log_std = jnp.split(out, 2, -1)
+        # Squash log_std smoothly into its range (as in Brax's SAC) instead of clipping gradients away.
+        log_std = LOG_STD_MIN + 0.5 * (LOG_STD_MAX - LOG_STD_MIN) * (jnp.tanh(log_std) + 1.0)
+        return mean, log_std
+
+
+def gaussian_sample(mean, log_std, key):
+    """Reparameterised tanh-Gaussian sample and its log-probability (with the tanh correction)."""
+    std = jnp.exp(log_std)
+    u = mean + std * jax.random.normal(key, mean.shape)
+    a = jnp.tanh(u)
+    logp = jnp.sum(-0.5 * ((u - mean) / std) ** 2 - log_std - 0.5 * jnp.log(2 * jnp.pi), -1)
+    # log|d tanh(u)/du| = 2 (log 2 - u - softplus(-2u)), numerically stable
+    logp -= jnp.sum(2.0 * (jnp.log(2.0) - u - jax.nn.softplus(-2.0 * u)), -1)
+    return a, logp
+
+
+class CategoricalActor(nn.Module):
+    """pi(a | s, g) over a finite action set: returns logits."""
+    hidden: Sequence[int]
+    num_actions: int
+
+    @nn.compact
+    def __call__(self, obs, goal):
+        return MLP(self.hidden, self.num_actions)(jnp.concatenate([obs, goal], -1))

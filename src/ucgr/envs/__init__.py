@@ -1,0 +1,60 @@
+"""Task registry: ``make(name, goal=...)`` builds a task; ``check_task`` validates without building."""
+
+from __future__ import annotations
+
+import os
+
+from ucgr.config import ConfigError, GOAL_SPACES, closest
+from ucgr.envs.base import Task
+
+# name -> (description, goal spaces)
+_MAZES = {"u": "U", "big": "Big", "hardest": "Hardest"}
+TASKS = {f"pointmaze-{k}": (f"point mass in the {v} maze", GOAL_SPACES) for k, v in _MAZES.items()}
+TASKS["pointmaze-custom"] = ("point mass in your own layout (--maze FILE)", GOAL_SPACES)
+
+
+def check_task(cfg) -> None:
+    """Raise ConfigError if the task, its goal space or its maze file is unusable."""
+    if cfg.env not in TASKS:
+        raise ConfigError(f"unknown task '{cfg.env}'{closest(cfg.env, TASKS)}; tasks: {', '.join(TASKS)}")
+    spaces = TASKS[cfg.env][1]
+    if cfg.goal not in spaces:
+        raise ConfigError(f"task {cfg.env} has no goal space '{cfg.goal}'; it has: {', '.join(spaces)}")
+    if cfg.env == "pointmaze-custom":
+        if not cfg.maze:
+            raise ConfigError("pointmaze-custom needs --maze FILE (a text grid of #, R, G and .)")
+        if not os.path.isfile(cfg.maze):
+            raise ConfigError(f"maze file not found: {cfg.maze}")
+        from ucgr.envs.layouts import LayoutError, load_layout
+
+        try:
+            load_layout(cfg.maze)
+        except LayoutError as e:
+            raise ConfigError(f"bad maze {cfg.maze}: {e}") from None
+    elif cfg.maze:
+        raise ConfigError(f"--maze is only for pointmaze-custom (got env {cfg.env})")
+
+
+def make(name: str, goal: str = "substate", *, maze: str | None = None, success_radius: float = 0.25,
+         episode_length: int = 0) -> Task:
+    """Build a task by name. ``episode_length=0`` keeps the task's own default."""
+    from ucgr.config import Config
+
+    check_task(Config(env=name, goal=goal, maze=maze))
+    from ucgr.envs.layouts import BUILTIN, load_layout
+    from ucgr.envs.point_maze import make_point_maze
+
+    family, _, variant = name.partition("-")
+    if family == "pointmaze":
+        layout = load_layout(maze) if variant == "custom" else BUILTIN[variant]
+        return make_point_maze(layout, goal=goal, success_radius=success_radius,
+                               episode_length=episode_length or None, name=name)
+    raise ConfigError(f"unknown task '{name}'")
+
+
+def from_config(cfg) -> Task:
+    return make(cfg.env, cfg.goal, maze=cfg.maze, success_radius=cfg.success_radius,
+                episode_length=cfg.episode_length)
+
+
+__all__ = ["Task", "TASKS", "make", "from_config", "check_task"]

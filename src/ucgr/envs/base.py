@@ -1,0 +1,50 @@
+"""The protocol every task implements.
+
+A task is a bundle of pure JAX functions plus static facts (sizes, goal sets). The training loop
+only ever talks to this protocol, so the point mass, the ant and Navix plug in the same way.
+Auto-reset and time limits are the loop's job: a task's ``step`` never resets itself.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Callable, Optional
+
+import jax
+import numpy as np
+
+EnvState = Any  # a pytree with at least a field ``obs`` (float32, shape (obs_dim,))
+
+
+@dataclass(frozen=True)
+class Task:
+    name: str
+    goal_space: str                 # "substate" or "full"
+    obs_dim: int
+    goal_dim: int
+    action_dim: int                 # continuous: action size; discrete: number of actions
+    discrete: bool
+    episode_length: int             # time limit, in steps
+    # reset(key) -> state; step(state, action) -> (state, terminated: bool)
+    reset: Callable[[jax.Array], EnvState]
+    step: Callable[[EnvState, jax.Array], tuple]
+    # obs -> achieved goal (goal_dim,)
+    goal_of: Callable[[jax.Array], jax.Array]
+    # (obs, goal) -> bool / float ; distance is in the task's natural units (x-y or Manhattan)
+    success: Callable[[jax.Array, jax.Array], jax.Array]
+    distance: Callable[[jax.Array, jax.Array], jax.Array]
+    # goal -> (x, y) in the layout's coordinates (for coverage and pictures)
+    goal_xy: Callable[[jax.Array], jax.Array]
+    # evaluation goal sets, each (n, goal_dim) float32: at least "easy" and "hard"
+    eval_goals: dict = field(default_factory=dict)
+    # optional: full-state distance for tasks whose goal is more than x-y
+    full_distance: Optional[Callable[[jax.Array, jax.Array], jax.Array]] = None
+    # optional maze layout (ucgr.envs.layouts.Layout) for coverage and pictures
+    layout: Any = None
+    cell_size: float = 1.0          # layout cell width in the goal's x-y units
+    # (x, y) of the start, for "distance of commanded goals from the start"
+    start_xy: Optional[np.ndarray] = None
+    # a goal that a random start state maps to, with this goal space's own extra dims:
+    # used to build picture grids (e.g. zero velocity for point-mass full goals)
+    xy_to_goal: Optional[Callable[[jax.Array], jax.Array]] = None
+    notes: str = ""

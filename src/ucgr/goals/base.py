@@ -1,0 +1,51 @@
+"""The goal-strategy interface.
+
+Every strategy keeps a *scored pool* of candidate goals and refreshes it once per round, after
+the round's updates; each environment that starts an episode then commands the lowest-scored of
+its own random subset of the pool (drawn with replacement). The three strategies differ only in
+what the pool is and how it is scored:
+
+- crl: the task's desired goals, all scored equal, subset 1 -> uniform over the desired set;
+- ucgr: the last critic batch's positive goals, scored by MinLSE S(g) (a column logsumexp);
+- mega: achieved goals from the buffer, scored by KDE log-density (refit every N rounds).
+
+A strategy is a bundle of pure functions, so the loop never needs to know which one it runs.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+
+class RefreshContext(NamedTuple):
+    learner: Any        # LearnerState after the round's updates
+    buffer: Any         # the replay buffer
+    batch: Any          # the last critic batch (obs, action, goal)
+    side: dict          # that batch's column_lse (K,) and sa_repr (K, d)
+
+
+class GoalStrategy(NamedTuple):
+    name: str
+    # init(key, start_goals (E, goal_dim)) -> state; state has fields goals (P, D) and scores (P,)
+    init: Callable[..., Any]
+    # refresh(state, ctx: RefreshContext, key, round_index) -> state
+    refresh: Callable[..., Any]
+    # score(state, learner_state, goals (M, D)) -> (M,): lower is chosen first (pictures only)
+    score: Callable[..., Any]
+    subset: int
+
+
+def select(goals, scores, key, num_envs: int, subset: int):
+    """One goal per environment: the argmin of scores over its own random subset of the pool."""
+    idx = jax.random.randint(key, (num_envs, subset), 0, goals.shape[0])
+    best = jnp.take_along_axis(idx, jnp.argmin(scores[idx], axis=1)[:, None], axis=1)[:, 0]
+    return goals[best]
+
+
+def make(cfg, task, learner) -> GoalStrategy:
+    from ucgr.goals import crl, mega, ucgr
+
+    return {"crl": crl.make, "ucgr": ucgr.make, "mega": mega.make}[cfg.method](cfg, task, learner)

@@ -1,0 +1,163 @@
+"""Drive a compiled training run: progress, metrics files, pictures, final parameters.
+
+The driver calls the Trainer's pure pieces, vmapped over seeds, chunk by chunk; between chunks it
+only updates the progress bar, and after each evaluation it appends one whole row per seed to the
+metrics files (flushed and fsynced, so an interrupted run leaves only whole rows behind).
+"""
+
+from __future__ import annotations
+
+import csv
+import datetime as _dt
+import json
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Sequence
+
+import jax
+import numpy as np
+
+from ucgr.config import Config, validate
+
+
+@dataclass
+class RunResult:
+    run_dir: Path
+    rows: list = field(default_factory=list)   # one dict per (evaluation, seed)
+    wall_time: float = 0.0
+    compile_time: float = 0.0
+    env_steps: int = 0
+
+    def last(self, key: str, seed: int | None = None):
+        rows = [r for r in self.rows if seed is None or r["seed"] == seed]
+        return rows[-1][key]
+
+
+def default_run_dir(cfg: Config) -> Path:
+    stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    return Path("runs") / f"{stamp}-{cfg.env}-{cfg.method}-s{cfg.seed}"
+
+
+class MetricsWriter:
+    """Appends rows to metrics.csv and metrics.jsonl; each row is written whole and synced."""
+
+    def __init__(self, run_dir: Path):
+        self.csv_path = run_dir / "metrics.csv"
+        self.jsonl_path = run_dir / "metrics.jsonl"
+        self.columns = None
+
+    def write(self, rows: list[dict]):
+        if self.columns is None:
+            self.columns = list(rows[0].keys())
+            if not self.csv_path.exists():
+                self.csv_path.write_text(",".join(self.columns) + "\n")
+        csv_text = "".join(",".join(_fmt(r[c]) for c in self.columns) + "\n" for r in rows)
+        json_text = "".join(json.dumps(r) + "\n" for r in rows)
+        for path, text in ((self.csv_path, csv_text), (self.jsonl_path, json_text)):
+            with open(path, "a") as f:
+                f.write(text)
+                f.flush()
+                os.fsync(f.fileno())
+
+
+def _fmt(v) -> str:
+    return f"{v:.6g}" if isinstance(v, float) else str(v)
+
+
+def _chunking(rounds: int, target: int = 10) -> tuple[int, int]:
+    """Split an evaluation interval into equal chunks (for the progress bar): (chunks, rounds each)."""
+    for q in range(min(target, rounds), 0, -1):
+        if rounds % q == 0:
+            return q, rounds // q
+    return 1, rounds
+
+
+def run(cfg: Config, seeds: Sequence[int] | None = None, progress: bool = True,
+        run_dir: str | os.PathLike | None = None) -> RunResult:
+    """Train ``seeds`` (default: cfg.seed) of one configuration together, vmapped."""
+    from tqdm.auto import tqdm
+
+    from ucgr.train import make_train
+
+    cfg = validate(cfg)
+    seeds = list(seeds) if seeds is not None else [cfg.seed]
+    out = Path(run_dir or cfg.run_dir or default_run_dir(cfg))
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "config.json").write_text(json.dumps({**cfg.to_dict(), "seeds": seeds}, indent=2) + "\n")
+
+    trainer = make_train(cfg)
+    keys = jax.vmap(jax.random.PRNGKey)(np.asarray(seeds, np.uint32))
+    init = jax.jit(jax.vmap(trainer.init))
+    chunk = jax.jit(jax.vmap(trainer.run_rounds, in_axes=(0, None, None)), static_argnums=2)
+    evaluate = jax.jit(jax.vmap(trainer.evaluate))
+    n_chunks, per_chunk = _chunking(trainer.rounds_per_eval)
+    steps_per_chunk = per_chunk * cfg.steps_per_round * len(seeds)
+
+    writer = MetricsWriter(out)
+    result = RunResult(run_dir=out)
+    t_start = time.perf_counter()
+    bar = tqdm(total=trainer.total_steps * len(seeds), unit="step", unit_scale=True, dynamic_ncols=True,
+               disable=not progress, desc=f"{cfg.env} {cfg.method}")
+    carry = jax.block_until_ready(init(keys))
+    bar.update(cfg.prefill_rounds * cfg.steps_per_round * len(seeds))
+    first_update = None
+    train_time = 0.0
+    for e in range(cfg.num_evals):
+        for q in range(n_chunks):
+            t0 = time.perf_counter()
+            carry = jax.block_until_ready(chunk(carry, e * trainer.rounds_per_eval + q * per_chunk, per_chunk))
+            dt = time.perf_counter() - t0
+            if first_update is None:
+                first_update = time.perf_counter() - t_start
+                result.compile_time = first_update
+            else:
+                train_time += dt
+            bar.update(steps_per_chunk)
+        carry, metrics, picture = evaluate(carry)
+        metrics = jax.device_get(metrics)
+        picture = jax.device_get(picture)
+        wall = time.perf_counter() - t_start
+        steps = int(metrics["env_steps"][0])
+        sps = (steps - (cfg.prefill_rounds + per_chunk) * cfg.steps_per_round) * len(seeds) / train_time \
+            if train_time > 0 else float("nan")
+        rows = []
+        for i, s in enumerate(seeds):
+            row = {"seed": s, "eval": e + 1, "env_steps": steps, "wall_time": round(wall, 3),
+                   "steps_per_sec": round(sps, 1)}
+            row.update({k: float(v[i]) for k, v in metrics.items() if k != "env_steps"})
+            rows.append(row)
+        writer.write(rows)
+        result.rows.extend(rows)
+        _save_picture(trainer, out, e + 1, jax.tree.map(lambda x: x[0], picture))
+        bar.set_postfix({"sps": f"{sps:,.0f}", "easy": f"{np.mean(metrics['easy/success']):.2f}",
+                         "hard": f"{np.mean(metrics['hard/success']):.2f}"}, refresh=True)
+    bar.close()
+    result.wall_time = time.perf_counter() - t_start
+    result.env_steps = steps
+    _save_params(out / "params.msgpack", carry.learner)
+    summary = {"wall_time": result.wall_time, "time_to_first_update": result.compile_time,
+               "env_steps": steps, "steps_per_sec": sps, "seeds": seeds,
+               "final": {k: v for k, v in result.rows[-1].items() if "/" in k}}
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    return result
+
+
+def _save_params(path: Path, learner_state):
+    from flax import serialization
+
+    state = {"critic": learner_state.critic, "actor": learner_state.actor, "log_alpha": learner_state.log_alpha}
+    tmp = path.with_suffix(".tmp")
+    tmp.write_bytes(serialization.to_bytes(jax.device_get(state)))
+    os.replace(tmp, path)
+
+
+def _save_picture(trainer, out: Path, index: int, picture):
+    if trainer.task.layout is None:
+        return
+    from ucgr.plots import curriculum_frame
+
+    frames = out / "curriculum"
+    frames.mkdir(exist_ok=True)
+    curriculum_frame(trainer, picture, frames / f"eval_{index:03d}.png", index)

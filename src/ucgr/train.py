@@ -1,0 +1,282 @@
+"""The training loop: one compiled program, a pure function of a key.
+
+A run is organised in *rounds*. Each round (Algorithm 1, one iteration):
+  1. ``updates_per_round`` critic/actor/temperature updates on batches from the buffer;
+  2. the goal strategy refreshes its scored pool (UCGR: from the last update's logits);
+  3. every env draws its next commanded goal from the pool (used when its episode restarts);
+  4. every env acts ``unroll_length`` steps with the stochastic policy; the steps are stored.
+Before the first round the buffer is filled with random actions (Algorithm 1, line 2).
+
+``make_train(cfg)`` returns a ``Trainer`` whose pieces (init, run_rounds, evaluate) are pure
+functions; ``trainer.train(key)`` composes them with ``lax.scan`` into one program, so
+``jax.vmap(trainer.train)(keys)`` trains several seeds at once. The command-line driver calls the
+same pieces chunk by chunk to show progress and write results as they come.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ucgr import envs
+from ucgr.config import Config, validate
+from ucgr.crl import buffer as replay
+from ucgr.crl.learner import Learner, LearnerState
+from ucgr.goals import base as goals_base
+
+# Commanded goals kept for the curriculum pictures (per evaluation interval).
+CMD_LOG = 2048
+# Achieved goals sampled from the buffer for the curriculum pictures.
+PICTURE_ACHIEVED = 2000
+# Heatmap resolution, points per maze cell.
+PICTURE_RES = 6
+
+
+class CmdLog(NamedTuple):
+    goals: jax.Array      # (CMD_LOG, D) ring of recently commanded goals
+    ptr: jax.Array        # () int32
+    count: jax.Array      # () int32, commands since the last evaluation
+    dist_sum: jax.Array   # () sum of |goal_xy - start_xy|
+    dist_sq: jax.Array    # () sum of squares
+
+
+class Carry(NamedTuple):
+    learner: LearnerState
+    env: Any              # batched env states (E,)
+    t: jax.Array          # (E,) step within the episode
+    ep_id: jax.Array      # (E,) episode counter per env
+    goal: jax.Array       # (E, D) commanded goal
+    buffer: replay.Buffer
+    strat: Any            # goal-strategy state (a scored pool)
+    key: jax.Array
+    env_steps: jax.Array  # () int32 environment steps so far (all envs)
+    visited: jax.Array    # (cells,) bool: goal cells some achieved goal has visited
+    cmd: CmdLog
+    stats: dict           # sums of update metrics since the last evaluation, and "n"
+
+
+class Trainer:
+    """Everything compiled for one configuration. Build with ``make_train(cfg)``."""
+
+    def __init__(self, cfg: Config):
+        self.cfg = cfg = validate(cfg)
+        self.task = task = envs.from_config(cfg)
+        self.learner = Learner(cfg, task)
+        self.strategy = goals_base.make(cfg, task, self.learner)
+        self.cap = replay.capacity_steps(cfg.buffer_size, cfg.num_envs, cfg.unroll_length)
+        self.rounds_per_eval = cfg.rounds_per_eval
+        self.total_rounds = self.rounds_per_eval * cfg.num_evals
+        self.total_steps = (cfg.prefill_rounds + self.total_rounds) * cfg.steps_per_round
+        lay = task.layout
+        self.num_cells = lay.height * lay.width if lay is not None else 1
+        self.goal_cell_mask = np.zeros(self.num_cells, bool)
+        if lay is not None:
+            for (i, j) in lay.goal_cells:
+                self.goal_cell_mask[i * lay.width + j] = True
+        self.start_xy = jnp.asarray(task.start_xy if task.start_xy is not None else np.zeros(2), jnp.float32)
+        self.picture_xy = self._picture_grid()
+        self._update_metric_names = None
+
+    # ------------------------------------------------------------------ helpers
+    def _cell_index(self, xy):
+        lay = self.task.layout
+        if lay is None:
+            return jnp.zeros(xy.shape[:-1], jnp.int32)
+        ij = jnp.round(xy / self.task.cell_size).astype(jnp.int32)
+        i = jnp.clip(ij[..., 0], 0, lay.height - 1)
+        j = jnp.clip(ij[..., 1], 0, lay.width - 1)
+        return i * lay.width + j
+
+    def _picture_grid(self):
+        lay = self.task.layout
+        if lay is None or self.task.xy_to_goal is None:
+            return None
+        size = self.task.cell_size
+        xs = ((np.arange(lay.height * PICTURE_RES) + 0.5) / PICTURE_RES - 0.5) * size
+        ys = ((np.arange(lay.width * PICTURE_RES) + 0.5) / PICTURE_RES - 0.5) * size
+        gx, gy = np.meshgrid(xs, ys, indexing="ij")
+        return jnp.asarray(np.stack([gx.ravel(), gy.ravel()], -1), jnp.float32)
+
+    def _zero_stats(self):
+        names = ("critic_loss", "actor_loss", "alpha_loss", "alpha", "entropy", "critic_nce", "critic_reg",
+                 "accuracy", "logits_pos", "logits_neg", "grad_norm_critic", "grad_norm_actor")
+        d = {k: jnp.zeros((), jnp.float32) for k in names}
+        d["n"] = jnp.zeros((), jnp.float32)
+        return d
+
+    def _empty_cmd(self):
+        z = jnp.zeros((), jnp.float32)
+        return CmdLog(jnp.zeros((CMD_LOG, self.task.goal_dim), jnp.float32), jnp.zeros((), jnp.int32),
+                      jnp.zeros((), jnp.int32), z, z)
+
+    # ------------------------------------------------------------------ acting
+    def _rollout(self, c: Carry, pending, key, random_policy: bool) -> Carry:
+        """``unroll_length`` steps of every env; auto-reset at the time limit or termination."""
+        cfg, task = self.cfg, self.task
+        E, T = cfg.num_envs, task.episode_length
+        v_step, v_reset, v_goal_of = jax.vmap(task.step), jax.vmap(task.reset), jax.vmap(task.goal_of)
+
+        def step(s, k):
+            env, t, ep_id, goal, visited, cmd = s
+            k_act, k_reset = jax.random.split(k)
+            if random_policy:
+                action = self.learner.random_action(k_act, E)
+            else:
+                action = self.learner.act(c.learner.actor, env.obs, goal, k_act)
+            nxt, terminated = v_step(env, action)
+            next_goal = v_goal_of(nxt.obs)
+            t1 = t + 1
+            done = terminated | (t1 >= T)
+            fresh = v_reset(jax.random.split(k_reset, E))
+            env2 = jax.tree.map(lambda a, b: jnp.where(done.reshape((-1,) + (1,) * (a.ndim - 1)), a, b), fresh, nxt)
+            goal2 = jnp.where(done[:, None], pending, goal)
+            visited = visited.at[self._cell_index(task.goal_xy(next_goal))].set(True)
+            cmd = self._log_commands(cmd, done, pending)
+            out = (env.obs, action, next_goal, ep_id)
+            return (env2, jnp.where(done, 0, t1), ep_id + done, goal2, visited, cmd), out
+
+        keys = jax.random.split(key, cfg.unroll_length)
+        s0 = (c.env, c.t, c.ep_id, c.goal, c.visited, c.cmd)
+        (env, t, ep_id, goal, visited, cmd), (obs, act, ng, eid) = jax.lax.scan(step, s0, keys)
+        buf = replay.insert(c.buffer, obs, act, ng, eid)
+        return c._replace(env=env, t=t, ep_id=ep_id, goal=goal, buffer=buf, visited=visited, cmd=cmd,
+                          env_steps=c.env_steps + E * cfg.unroll_length)
+
+    def _log_commands(self, cmd: CmdLog, done, pending):
+        xy = self.task.goal_xy(pending)
+        dist = jnp.linalg.norm(xy - self.start_xy, axis=-1)
+        slot = jnp.where(done, (cmd.ptr + jnp.cumsum(done) - 1) % CMD_LOG, CMD_LOG)
+        goals = cmd.goals.at[slot].set(pending, mode="drop")
+        n = jnp.sum(done)
+        return CmdLog(goals, (cmd.ptr + n) % CMD_LOG, cmd.count + n,
+                      cmd.dist_sum + jnp.sum(jnp.where(done, dist, 0.0)),
+                      cmd.dist_sq + jnp.sum(jnp.where(done, dist ** 2, 0.0)))
+
+    # ------------------------------------------------------------------ pieces
+    def init(self, key) -> Carry:
+        """Fresh learner, envs and buffer, then the random-policy prefill."""
+        cfg, task = self.cfg, self.task
+        k_learn, k_env, k_strat, k_run = jax.random.split(key, 4)
+        env = jax.vmap(task.reset)(jax.random.split(k_env, cfg.num_envs))
+        start_goals = jax.vmap(task.goal_of)(env.obs)
+        strat = self.strategy.init(k_strat, start_goals)
+        c = Carry(
+            learner=self.learner.init(k_learn), env=env,
+            t=jnp.zeros(cfg.num_envs, jnp.int32), ep_id=jnp.zeros(cfg.num_envs, jnp.int32),
+            goal=start_goals,
+            buffer=replay.init(self.cap, cfg.num_envs, task.obs_dim, task.goal_dim, task.action_dim, task.discrete),
+            strat=strat, key=k_run, env_steps=jnp.zeros((), jnp.int32),
+            visited=jnp.zeros(self.num_cells, bool), cmd=self._empty_cmd(), stats=self._zero_stats())
+
+        def prefill(c, _):
+            key, k_sel, k_roll = jax.random.split(c.key, 3)
+            pending = goals_base.select(c.strat.goals, c.strat.scores, k_sel, cfg.num_envs, self.strategy.subset)
+            return self._rollout(c._replace(key=key), pending, k_roll, random_policy=True), None
+
+        c, _ = jax.lax.scan(prefill, c, None, length=cfg.prefill_rounds)
+        return c._replace(cmd=self._empty_cmd())
+
+    def round(self, c: Carry, round_index) -> Carry:
+        """One iteration of Algorithm 1: updates, goal-pool refresh, goal draw, experience."""
+        cfg = self.cfg
+        key, k_upd, k_ref, k_sel, k_roll = jax.random.split(c.key, 5)
+
+        def update(ls, k):
+            k_batch, k_loss = jax.random.split(k)
+            batch = replay.sample(c.buffer, k_batch, cfg.batch_size, cfg.gamma)
+            ls, metrics, side = self.learner.update(ls, batch, k_loss)
+            return ls, (metrics, batch, side)
+
+        learner, (metrics, batches, sides) = jax.lax.scan(update, c.learner, jax.random.split(k_upd, cfg.updates_per_round))
+        last = lambda tree: jax.tree.map(lambda x: x[-1], tree)
+        ctx = goals_base.RefreshContext(learner, c.buffer, last(batches), last(sides))
+        strat = self.strategy.refresh(c.strat, ctx, k_ref, round_index)
+        pending = goals_base.select(strat.goals, strat.scores, k_sel, cfg.num_envs, self.strategy.subset)
+        stats = {k: c.stats[k] + jnp.sum(metrics[k]) for k in metrics}
+        stats["n"] = c.stats["n"] + cfg.updates_per_round
+        c = c._replace(learner=learner, strat=strat, key=key, stats=stats)
+        return self._rollout(c, pending, k_roll, random_policy=False)
+
+    def run_rounds(self, c: Carry, first_round, n: int) -> Carry:
+        """``n`` rounds in one scan. ``first_round`` must not be batched over seeds (see mega)."""
+        def body(s, _):
+            c, r = s
+            return (self.round(c, r), r + 1), None
+
+        (c, _), _ = jax.lax.scan(body, (c, jnp.asarray(first_round, jnp.int32)), None, length=n)
+        return c
+
+    def evaluate(self, c: Carry):
+        """Deterministic policy on the easy and hard sets; returns (carry, metrics, picture)."""
+        cfg, task = self.cfg, self.task
+        key, k_eval, k_pic = jax.random.split(c.key, 3)
+        n = cfg.eval_episodes
+        sets = ("easy", "hard")
+        goals = jnp.concatenate([
+            jnp.asarray(task.eval_goals[s], jnp.float32)[np.arange(n) % len(task.eval_goals[s])] for s in sets])
+        env = jax.vmap(task.reset)(jax.random.split(k_eval, 2 * n))
+
+        def step(env, _):
+            a = self.learner.act(c.learner.actor, env.obs, goals, None, deterministic=True)
+            env, _ = jax.vmap(task.step)(env, a)
+            succ = jax.vmap(task.success)(env.obs, goals)
+            dist = jax.vmap(task.distance)(env.obs, goals)
+            full = jax.vmap(task.full_distance)(env.obs, goals) if task.full_distance else dist
+            return env, (succ, dist, full)
+
+        _, (succ, dist, full) = jax.lax.scan(step, env, None, length=task.episode_length)
+        metrics = {}
+        for i, s in enumerate(sets):
+            sl = slice(i * n, (i + 1) * n)
+            metrics[f"{s}/success"] = jnp.mean(jnp.any(succ[:, sl], axis=0))
+            metrics[f"{s}/maintenance"] = jnp.mean(succ[:, sl])
+            metrics[f"{s}/distance"] = jnp.mean(dist[:, sl])
+            if task.full_distance is not None:
+                metrics[f"{s}/full_distance"] = jnp.mean(full[:, sl])
+        nu = jnp.maximum(c.stats["n"], 1.0)
+        for k, v in c.stats.items():
+            if k != "n":
+                metrics[f"train/{k}"] = v / nu
+        cnt = jnp.maximum(c.cmd.count, 1).astype(jnp.float32)
+        mean = c.cmd.dist_sum / cnt
+        metrics["curriculum/goal_dist_mean"] = mean
+        metrics["curriculum/goal_dist_std"] = jnp.sqrt(jnp.maximum(c.cmd.dist_sq / cnt - mean ** 2, 0.0))
+        metrics["curriculum/goals_commanded"] = c.cmd.count.astype(jnp.float32)
+        mask = jnp.asarray(self.goal_cell_mask)
+        metrics["curriculum/coverage"] = jnp.sum(c.visited & mask) / jnp.maximum(jnp.sum(mask), 1)
+        metrics["env_steps"] = c.env_steps
+        picture = self._picture(c, k_pic)
+        c = c._replace(key=key, stats=self._zero_stats(),
+                       cmd=c.cmd._replace(count=jnp.zeros((), jnp.int32), dist_sum=jnp.zeros(()), dist_sq=jnp.zeros(())))
+        return c, metrics, picture
+
+    def _picture(self, c: Carry, key):
+        """What the curriculum looked like: achieved goals, recent commands, the strategy's score."""
+        pic = {"achieved": replay.sample_goals(c.buffer, key, PICTURE_ACHIEVED),
+               "commanded": c.cmd.goals, "commanded_n": jnp.minimum(c.cmd.count, CMD_LOG)}
+        if self.picture_xy is not None:
+            g = jax.vmap(self.task.xy_to_goal)(self.picture_xy)
+            pic["score"] = self.strategy.score(c.strat, c.learner, g)
+        return pic
+
+    # ------------------------------------------------------------------ the whole run
+    def train(self, key):
+        """The whole run as one pure function of a key: vmap it over keys to train seeds at once.
+
+        Returns (final carry, metrics) with one row per evaluation in every metric.
+        """
+        c = self.init(key)
+
+        def block(c, e):
+            c = self.run_rounds(c, e * self.rounds_per_eval, self.rounds_per_eval)
+            c, metrics, _ = self.evaluate(c)
+            return c, metrics
+
+        return jax.lax.scan(block, c, jnp.arange(self.cfg.num_evals))
+
+
+def make_train(cfg: Config) -> Trainer:
+    return Trainer(cfg)
