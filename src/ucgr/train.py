@@ -22,6 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ucgr import envs
+from ucgr import evaluate as evaluation
 from ucgr.config import Config, validate
 from ucgr.crl import buffer as replay
 from ucgr.crl.learner import Learner, LearnerState
@@ -217,23 +218,13 @@ class Trainer:
         sets = ("easy", "hard")
         goals = jnp.concatenate([
             jnp.asarray(task.eval_goals[s], jnp.float32)[np.arange(n) % len(task.eval_goals[s])] for s in sets])
-        env = jax.vmap(task.reset)(jax.random.split(k_eval, 2 * n))
-
-        def step(env, _):
-            a = self.learner.act(c.learner.actor, env.obs, goals, None, deterministic=True)
-            env, _ = jax.vmap(task.step)(env, a)
-            succ = jax.vmap(task.success)(env.obs, goals)
-            dist = jax.vmap(task.distance)(env.obs, goals)
-            full = jax.vmap(task.full_distance)(env.obs, goals) if task.full_distance else dist
-            return env, (succ, dist, full)
-
-        _, (succ, dist, full) = jax.lax.scan(step, env, None, length=task.episode_length)
+        policy = lambda obs, g: self.learner.act(c.learner.actor, obs, g, None, deterministic=True)
+        succ, dist, full = evaluation.rollout(task, policy, goals, k_eval)
         metrics = {}
         for i, s in enumerate(sets):
             sl = slice(i * n, (i + 1) * n)
-            metrics[f"{s}/success"] = jnp.mean(jnp.any(succ[:, sl], axis=0))
-            metrics[f"{s}/maintenance"] = jnp.mean(succ[:, sl])
-            metrics[f"{s}/distance"] = jnp.mean(dist[:, sl])
+            for k, v in evaluation.episode_metrics(succ[:, sl], dist[:, sl]).items():
+                metrics[f"{s}/{k}"] = v
             if task.full_distance is not None:
                 metrics[f"{s}/full_distance"] = jnp.mean(full[:, sl])
         nu = jnp.maximum(c.stats["n"], 1.0)

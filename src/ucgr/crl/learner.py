@@ -119,7 +119,7 @@ class Learner:
             "alpha": jnp.exp(state.log_alpha), "entropy": jnp.mean(entropy),
             "critic_nce": aux["critic_nce"], "critic_reg": aux["critic_reg"],
             "accuracy": aux["accuracy"], "logits_pos": aux["logits_pos"], "logits_neg": aux["logits_neg"],
-            "grad_norm_critic": optax.global_norm(c_grad), "grad_norm_actor": optax.global_norm(a_grad),
+            "grad_norm_critic": optax.tree.norm(c_grad), "grad_norm_actor": optax.tree.norm(a_grad),
         }
         # Column logsumexps of this batch's logits: UCGR scores its positives with them.
         side = {"column_lse": aux["column_lse"], "sa_repr": aux["sa_repr"]}

@@ -50,9 +50,12 @@ def energy(sa_repr, g_repr, kind: str):
     if kind == "dot":
         return sa_repr @ g_repr.T
     if kind == "l2":
-        # -||phi - psi||_2; the small epsilon keeps the gradient finite at zero distance.
-        d2 = jnp.sum((sa_repr[:, None, :] - g_repr[None, :, :]) ** 2, -1)
-        return -jnp.sqrt(d2 + 1e-12)
+        # -||phi - psi||_2 via |a|^2 + |b|^2 - 2 a.b: one matmul instead of a K x M x d tensor
+        # (half the update's cost at K = 256). Clamped at 0 against rounding; the epsilon keeps the
+        # gradient finite at zero distance.
+        d2 = (jnp.sum(sa_repr ** 2, -1)[:, None] + jnp.sum(g_repr ** 2, -1)[None, :]
+              - 2.0 * sa_repr @ g_repr.T)
+        return -jnp.sqrt(jnp.maximum(d2, 0.0) + 1e-12)
     raise ValueError(f"unknown energy {kind}")
 
 

@@ -1,0 +1,40 @@
+"""The paper's three metrics over parallel evaluation episodes (DESIGN.md, "Metrics")."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+
+def episode_metrics(success, distance):
+    """success, distance: (T, N) per step (after each action) and episode.
+
+    success rate: fraction of episodes at the goal at least once; goal maintenance: fraction of an
+    episode's steps at the goal, averaged over episodes; average distance: mean over steps, then
+    over episodes.
+    """
+    success = success.astype(jnp.float32)
+    return {
+        "success": jnp.mean(jnp.max(success, axis=0)),
+        "maintenance": jnp.mean(jnp.mean(success, axis=0)),
+        "distance": jnp.mean(jnp.mean(distance, axis=0)),
+    }
+
+
+def rollout(task, policy, goals, key):
+    """Run one full episode (task.episode_length steps) per goal; policy(obs, goals) -> actions.
+
+    Returns per-step arrays (T, N): success, x-y distance, and full-state distance (or x-y again).
+    Episodes never end early: goal maintenance counts the whole episode.
+    """
+    env = jax.vmap(task.reset)(jax.random.split(key, goals.shape[0]))
+
+    def step(env, _):
+        env, _ = jax.vmap(task.step)(env, policy(env.obs, goals))
+        succ = jax.vmap(task.success)(env.obs, goals)
+        dist = jax.vmap(task.distance)(env.obs, goals)
+        full = jax.vmap(task.full_distance)(env.obs, goals) if task.full_distance is not None else dist
+        return env, (succ, dist, full)
+
+    _, out = jax.lax.scan(step, env, None, length=task.episode_length)
+    return out

@@ -1,0 +1,86 @@
+"""Future-goal sampling: frequencies follow gamma^(t'-t), episode and env boundaries hold, FIFO."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ucgr.crl import buffer as replay
+
+
+def _filled(ep_len_pattern, num_envs=2, cap=64, unroll=8):
+    """A buffer where next_goal = (env, global step index) so a sampled goal tells where it came from."""
+    buf = replay.init(cap, num_envs, 2, 2, 1, False)
+    t = 0
+    ep = np.zeros(num_envs, np.int32)
+    step_in_ep = np.zeros(num_envs, np.int32)
+    total = cap
+    for _ in range(total // unroll):
+        obs = np.zeros((unroll, num_envs, 2), np.float32)
+        ng = np.zeros((unroll, num_envs, 2), np.float32)
+        eid = np.zeros((unroll, num_envs), np.int32)
+        for u in range(unroll):
+            for e in range(num_envs):
+                obs[u, e] = (e, t)
+                ng[u, e] = (e, t + 1)        # goal(s_{t+1})
+                eid[u, e] = ep[e]
+                step_in_ep[e] += 1
+                if step_in_ep[e] >= ep_len_pattern[e]:
+                    step_in_ep[e] = 0
+                    ep[e] += 1
+            t += 1
+        buf = replay.insert(buf, jnp.asarray(obs), jnp.zeros((unroll, num_envs, 1)), jnp.asarray(ng), jnp.asarray(eid))
+    return buf
+
+
+def test_truncated_geometric_frequencies():
+    gamma, n = 0.8, 6
+    k = replay.truncated_geometric(jax.random.PRNGKey(0), gamma, jnp.full((200_000,), n))
+    freq = np.bincount(np.asarray(k), minlength=n + 1)[1:] / k.shape[0]
+    expected = gamma ** np.arange(n)
+    expected /= expected.sum()
+    np.testing.assert_allclose(freq, expected, atol=4e-3)
+    assert int(k.min()) >= 1 and int(k.max()) <= n
+
+
+def test_future_goal_frequencies_and_boundaries():
+    gamma = 0.7
+    ep_len = (10, 7)            # env 0: episodes of 10 steps, env 1: 7 steps
+    buf = _filled(ep_len)
+    batch = replay.sample(buf, jax.random.PRNGKey(1), 200_000, gamma)
+    obs, goal = np.asarray(batch.obs), np.asarray(batch.goal)
+    env, t = obs[:, 0].astype(int), obs[:, 1].astype(int)
+    genv, gt = goal[:, 0].astype(int), goal[:, 1].astype(int)
+    assert np.all(genv == env), "a goal crossed parallel environments"
+    off = gt - t
+    assert off.min() >= 1, "goal not strictly in the future"
+    for e in (0, 1):
+        L = ep_len[e]
+        # never across an episode boundary: t and t'-1 lie in the same episode
+        assert np.all((t[env == e] // L) == ((gt[env == e] - 1) // L))
+        # frequencies for transitions at step 2 of a complete episode: P(k) ~ gamma^(k-1), k=1..L-2
+        sel = (env == e) & (t % L == 2) & (t // L >= 1) & (t // L <= 4)
+        n = L - 2
+        freq = np.bincount(off[sel], minlength=n + 1)[1:n + 1] / sel.sum()
+        expected = gamma ** np.arange(n)
+        expected /= expected.sum()
+        np.testing.assert_allclose(freq, expected, atol=0.02)
+
+
+def test_last_step_of_episode_gets_its_final_state():
+    buf = _filled((10, 7))
+    batch = replay.sample(buf, jax.random.PRNGKey(2), 50_000, 0.9)
+    obs, goal = np.asarray(batch.obs), np.asarray(batch.goal)
+    last = (obs[:, 0] == 0) & (obs[:, 1] % 10 == 9)
+    assert last.any()
+    np.testing.assert_array_equal(goal[last, 1], obs[last, 1] + 1)
+
+
+def test_fifo_overwrites_oldest():
+    buf = replay.init(16, 1, 1, 1, 1, False)
+    for r in range(5):  # 5 rounds of 8 into 16 slots: only rounds 3 and 4 remain
+        x = jnp.full((8, 1, 1), float(r))
+        buf = replay.insert(buf, x, jnp.zeros((8, 1, 1)), x, jnp.full((8, 1), r, jnp.int32))
+    assert int(buf.count) == 16
+    assert set(np.unique(np.asarray(buf.obs))) == {3.0, 4.0}
+    g = replay.sample_goals(buf, jax.random.PRNGKey(0), 1000)
+    assert set(np.unique(np.asarray(g))) == {3.0, 4.0}

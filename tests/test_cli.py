@@ -1,0 +1,123 @@
+"""Command line: every bad input is one line on stderr and exit code 2, before any compilation."""
+
+import subprocess
+import sys
+
+import pytest
+
+from ucgr import cli
+
+
+@pytest.fixture
+def no_training(monkeypatch):
+    import ucgr.runner
+
+    def boom(*a, **k):
+        raise AssertionError("training started on bad input")
+
+    monkeypatch.setattr(ucgr.runner, "run", boom)
+
+
+def _run(capsys, argv):
+    with pytest.raises(SystemExit) as e:
+        cli.main(argv)
+    err = capsys.readouterr().err
+    return e.value.code, err
+
+
+BAD = [
+    (["train", "--env", "antmaze-xl"], "unknown task"),
+    (["train", "--env", "pointmaz-u"], "did you mean"),
+    (["train", "--method", "her"], "'ucgr', 'crl', 'mega'"),
+    (["train", "--goal", "pixels"], "'substate', 'full'"),
+    (["train", "--steps", "0"], "steps must be >= 1"),
+    (["train", "--steps", "-5"], "steps must be >= 1"),
+    (["train", "--batch-size", "0"], "batch_size must be >= 2"),
+    (["train", "--num-envs", "0"], "num_envs must be >= 1"),
+    (["train", "--gamma", "1.0"], "gamma must be < 1"),
+    (["train", "--gamma", "0"], "gamma must be > 0"),
+    (["train", "--critic-lr", "0"], "critic_lr must be > 0"),
+    (["train", "--batch-size", "4096", "--buffer-size", "2048"], "larger than buffer_size"),
+    (["train", "--steps", "1000"], "too few for"),
+    (["train", "--energy", "cosine"], "'l2', 'dot'"),
+    (["train", "--steps", "many"], "not a valid integer"),
+    (["train", "--maze", "nowhere.txt"], "only for pointmaze-custom"),
+    (["train", "--env", "pointmaze-custom"], "needs --maze"),
+    (["train", "--env", "pointmaze-custom", "--maze", "/nonexistent/maze.txt"], "not found"),
+    (["train", "--ucgr-subset", "1000"], "larger than the candidate batch"),
+    (["train", "--success-radius", "0"], "success_radius must be > 0"),
+    (["train", "--bogus-flag", "1"], "No such option"),
+    (["train", "--config", "/nonexistent.toml"], "config file not found"),
+    (["curriculum", "/nonexistent-run"], "no curriculum frames"),
+]
+
+
+@pytest.mark.parametrize("argv,needle", BAD, ids=[" ".join(a[1:3]) for a, _ in BAD])
+def test_bad_input_is_one_line_exit_2(capsys, no_training, argv, needle):
+    code, err = _run(capsys, argv)
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith("ucgr: error:")
+    assert needle in lines[0], lines[0]
+    assert "Traceback" not in err
+
+
+BAD_FILES = [
+    ("x.toml", "learning_rate = 0.1\n", "unknown setting 'learning_rate'"),
+    ("x.toml", "critc_lr = 0.1\n", "did you mean 'critic_lr'"),
+    ("x.toml", "steps = 'lots'\n", "steps' must be int"),
+    ("x.toml", "steps = [1, 2\n", "cannot parse"),
+    ("x.yaml", "method: dqn\n", "method must be one of"),
+    ("x.yaml", "- 1\n- 2\n", "must hold a mapping"),
+    ("x.json", '{"num_envs": 0}', "num_envs must be >= 1"),
+    ("x.ini", "a=1", "must be .toml"),
+]
+
+
+@pytest.mark.parametrize("name,text,needle", BAD_FILES)
+def test_bad_config_file_is_one_line_exit_2(capsys, no_training, tmp_path, name, text, needle):
+    p = tmp_path / name
+    p.write_text(text)
+    code, err = _run(capsys, ["train", "--config", str(p)])
+    assert code == 2
+    assert len(err.strip().splitlines()) == 1 and needle in err, err
+
+
+def test_bad_maze_file(capsys, no_training, tmp_path):
+    p = tmp_path / "m.txt"
+    p.write_text("#####\n#RG.#\n#.G.\n#####\n")
+    code, err = _run(capsys, ["train", "--env", "pointmaze-custom", "--maze", str(p)])
+    assert code == 2 and "bad maze" in err and len(err.strip().splitlines()) == 1
+
+
+def test_config_file_and_flags_merge(tmp_path, monkeypatch):
+    import ucgr.runner
+
+    seen = {}
+
+    class R:
+        rows = [{"easy/success": 0.0, "hard/success": 0.0}]
+        env_steps, wall_time, compile_time, run_dir = 0, 0.0, 0.0, tmp_path
+
+    monkeypatch.setattr(ucgr.runner, "run", lambda cfg, progress=True: seen.setdefault("cfg", cfg) and R())
+    p = tmp_path / "c.toml"
+    p.write_text('method = "mega"\nbatch_size = 128\nnum_envs = 64\n')
+    cli.main(["train", "--config", str(p), "--batch-size", "64"])
+    cfg = seen["cfg"]
+    assert (cfg.method, cfg.batch_size, cfg.num_envs) == ("mega", 64, 64)
+
+
+def test_envs_lists_every_task():
+    out = subprocess.run([sys.executable, "-m", "ucgr.cli", "envs"], capture_output=True, text=True, check=True).stdout
+    for name in ("pointmaze-u", "pointmaze-big", "pointmaze-hardest", "pointmaze-custom"):
+        assert name in out
+    assert "hard (26 goals)" in out
+
+
+def test_help_lists_settings_with_defaults():
+    out = subprocess.run([sys.executable, "-m", "ucgr.cli", "train", "--help"], capture_output=True, text=True,
+                         check=True).stdout
+    for flag in ("--batch-size", "--logsumexp-coef", "--ucgr-subset", "--mega-bandwidth", "--energy"):
+        assert flag in out
+    assert "default: 256" in out

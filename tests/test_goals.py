@@ -1,0 +1,108 @@
+"""Goal strategies: MinLSE picks the least reachable column, subsets differ, MEGA finds outliers,
+the JAX KDE matches scikit-learn's."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from ucgr.crl import buffer as replay
+from ucgr.goals import kde, select
+from ucgr.goals.ucgr import minlse_scores
+
+
+def test_minlse_returns_column_of_lowest_logsumexp():
+    rng = np.random.default_rng(0)
+    logits = rng.normal(size=(8, 8)).astype(np.float32)
+    logits[:, 5] -= 4.0  # goal 5 is the least reachable from every (s, a)
+    from ucgr.crl import losses
+
+    _, aux = losses.infonce_loss(jnp.asarray(logits), 0.1)
+    goals = jnp.arange(8, dtype=jnp.float32)[:, None]
+    chosen = select(goals, aux["column_lse"], jax.random.PRNGKey(0), num_envs=1, subset=10_000)
+    assert float(chosen[0, 0]) == 5.0
+    col = np.log(np.exp(logits).sum(0))
+    assert int(np.argmin(col)) == 5
+    np.testing.assert_allclose(aux["column_lse"], col, rtol=1e-5)
+
+
+def test_minlse_scores_are_column_logsumexps():
+    sa = jnp.array([[0.0, 1.0], [1.0, 0.0], [2.0, 2.0]])
+    g = jnp.array([[0.0, 0.0], [5.0, 5.0]])
+    s = minlse_scores(sa, g, "dot")
+    np.testing.assert_allclose(s, [np.log(3.0), np.log(np.exp(5) + np.exp(5) + np.exp(20))], rtol=1e-5)
+
+
+def test_per_environment_subsets_give_different_goals():
+    goals = jnp.arange(256, dtype=jnp.float32)[:, None]
+    scores = jnp.asarray(np.random.default_rng(1).permutation(256), jnp.float32)
+    chosen = np.asarray(select(goals, scores, jax.random.PRNGKey(0), num_envs=64, subset=16))[:, 0]
+    assert len(np.unique(chosen)) > 20, "parallel environments all chase the same goal"
+    # each choice is the argmin of some subset: never among the 16 highest-scored goals of 256
+    assert np.all(np.asarray(scores)[chosen.astype(int)] < 240)
+
+
+def test_crl_pool_is_uniform_over_desired():
+    goals = jnp.arange(6, dtype=jnp.float32)[:, None]
+    chosen = np.asarray(select(goals, jnp.zeros(6), jax.random.PRNGKey(0), 60_000, 1))[:, 0]
+    np.testing.assert_allclose(np.bincount(chosen.astype(int)) / 60_000, 1 / 6, atol=0.01)
+
+
+def test_kde_matches_scikit_learn():
+    sklearn = pytest.importorskip("sklearn.neighbors")
+    rng = np.random.default_rng(0)
+    data = rng.normal(size=(500, 3)) * [1.0, 5.0, 0.2] + [2.0, -1.0, 0.0]
+    query = rng.normal(size=(50, 3)) * [1.0, 5.0, 0.2] + [2.0, -1.0, 0.0]
+    mean, std = data.mean(0), data.std(0)
+    ref = sklearn.KernelDensity(bandwidth=0.1, kernel="gaussian").fit((data - mean) / std)
+    expected = ref.score_samples((query - mean) / std)
+    k = kde.fit(jnp.asarray(data, jnp.float32), 0.1)
+    got = np.asarray(kde.log_density(k, jnp.asarray(query, jnp.float32)), np.float64)
+    # In float32 (the training dtype) squared distances of standardised goals divided by h^2 = 0.01
+    # lose ~1e-4 relative; the float64 test below holds the implementation to 1e-5.
+    np.testing.assert_allclose(got, expected, rtol=2e-4)
+
+
+def test_kde_matches_scikit_learn_float64():
+    sklearn = pytest.importorskip("sklearn.neighbors")
+    jax.config.update("jax_enable_x64", True)
+    try:
+        rng = np.random.default_rng(1)
+        data = rng.normal(size=(300, 2))
+        query = rng.normal(size=(40, 2))
+        mean, std = data.mean(0), data.std(0)
+        expected = sklearn.KernelDensity(bandwidth=0.1).fit((data - mean) / std).score_samples((query - mean) / std)
+        k = kde.fit(jnp.asarray(data), 0.1)
+        k = k._replace(std=jnp.asarray(std))  # without the float32 epsilon guard
+        got = np.asarray(kde.log_density(k, jnp.asarray(query)))
+        np.testing.assert_allclose(got, expected, atol=1e-5)
+    finally:
+        jax.config.update("jax_enable_x64", False)
+
+
+def test_mega_returns_an_outlier():
+    """A buffer of achieved goals: a dense cluster and a few outliers; MEGA commands an outlier."""
+    from ucgr.config import Config
+    from ucgr import envs
+    from ucgr.crl.learner import Learner
+    from ucgr.goals import mega, RefreshContext
+
+    rng = np.random.default_rng(0)
+    cluster = rng.normal(size=(2000, 2)) * 0.05 + [1.0, 1.0]
+    outliers = np.array([[3.0, 3.0], [1.0, 3.0], [3.0, 1.0]])
+    pts = np.concatenate([cluster, outliers]).astype(np.float32)
+    buf = replay.init(len(pts), 1, 4, 2, 2, False)
+    buf = buf._replace(next_goal=jnp.asarray(pts)[:, None, :], count=jnp.asarray(len(pts), jnp.int32))
+    cfg = Config(method="mega", mega_kde_samples=2000, mega_candidates=500)
+    task = envs.make("pointmaze-u")
+    learner = Learner(cfg, task)
+    strat = mega.make(cfg, task, learner)
+    state = strat.init(jax.random.PRNGKey(0), jnp.zeros((4, 2)))
+    ctx = RefreshContext(learner.init(jax.random.PRNGKey(0)), buf, None, None)
+    state = jax.jit(strat.refresh)(state, ctx, jax.random.PRNGKey(1), 0)
+    chosen = np.asarray(select(state.goals, state.scores, jax.random.PRNGKey(2), 32, strat.subset))
+    is_outlier = np.min(np.linalg.norm(chosen[:, None] - outliers[None], axis=-1), axis=1) < 1e-5
+    # with 500 candidates out of 2003, an outlier is among them with probability ~0.53 per env
+    assert is_outlier.mean() > 0.3
+    far = np.linalg.norm(chosen - [1.0, 1.0], axis=-1)
+    assert np.all(far[~is_outlier] > 0.1), "non-outlier choices should be at the cluster's fringe"

@@ -1,0 +1,73 @@
+"""The CRL objectives against values computed by hand (numpy, written out term by term)."""
+
+import math
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from ucgr.crl import losses
+from ucgr.crl.networks import energy, gaussian_sample, paired_energy
+
+L = np.array([[2.0, 0.0, -1.0],
+              [0.5, 1.0, 0.0],
+              [0.0, 3.0, 1.0]], np.float32)
+
+
+def test_infonce_by_hand():
+    # Row i: -log softmax(L[i])[i]; rows: 2 - lse(2,0,-1), 1 - lse(.5,1,0), 1 - lse(0,3,1)
+    lse = [math.log(sum(math.exp(v) for v in row)) for row in L]
+    nce = np.mean([lse[i] - L[i, i] for i in range(3)])
+    reg = 0.1 * np.mean([v ** 2 for v in lse])
+    loss, aux = losses.infonce_loss(jnp.asarray(L), 0.1)
+    assert float(aux["critic_nce"]) == pytest.approx(nce, rel=1e-6)
+    assert float(aux["critic_reg"]) == pytest.approx(reg, rel=1e-6)
+    assert float(loss) == pytest.approx(nce + reg, rel=1e-6)
+    # the column logsumexps are UCGR's scores of the positives
+    col = [math.log(sum(math.exp(L[i, j]) for i in range(3))) for j in range(3)]
+    np.testing.assert_allclose(aux["column_lse"], col, rtol=1e-6)
+    assert float(aux["accuracy"]) == pytest.approx(2 / 3)  # row 2 prefers column 1
+
+
+def test_energies_by_hand():
+    sa = jnp.array([[1.0, 0.0], [0.0, 2.0]])
+    g = jnp.array([[1.0, 1.0], [3.0, 0.0], [0.0, 0.0]])
+    np.testing.assert_allclose(energy(sa, g, "dot"), [[1, 3, 0], [2, 0, 0]], atol=1e-6)
+    l2 = -np.array([[1.0, 2.0, 1.0], [math.sqrt(2), math.sqrt(13), 2.0]])
+    np.testing.assert_allclose(energy(sa, g, "l2"), l2, rtol=1e-5)
+    np.testing.assert_allclose(paired_energy(sa, g[:2], "l2"), np.diag(l2[:, :2]), rtol=1e-5)
+    np.testing.assert_allclose(paired_energy(sa, g[:2], "dot"), [1.0, 0.0], atol=1e-6)
+
+
+def test_discrete_actor_loss_and_entropy_by_hand():
+    q = jnp.array([[1.0, 0.0, -1.0], [0.0, 2.0, 0.0]])
+    logits = jnp.array([[0.0, 0.0, 0.0], [math.log(2.0), 0.0, 0.0]])  # probs 1/3 each; 1/2,1/4,1/4
+    alpha = 0.5
+    loss, ent = losses.discrete_actor_loss(q, logits, alpha)
+    h0, h1 = math.log(3), -(0.5 * math.log(0.5) + 2 * 0.25 * math.log(0.25))
+    e0, e1 = (1 + 0 - 1) / 3, 0.5 * 0 + 0.25 * 2 + 0.25 * 0
+    expected = np.mean([-e0 - alpha * h0, -e1 - alpha * h1])
+    np.testing.assert_allclose(ent, [h0, h1], rtol=1e-6)
+    assert float(loss) == pytest.approx(expected, rel=1e-6)
+
+
+def test_continuous_actor_and_alpha_losses():
+    q = jnp.array([1.0, 3.0])
+    logp = jnp.array([-1.0, 0.5])
+    assert float(losses.continuous_actor_loss(q, logp, 0.2)) == pytest.approx(np.mean([0.2 * -1 - 1, 0.2 * 0.5 - 3]))
+    # entropy (-logp) = [1, -0.5], target -2 -> entropy above target -> the loss grows with alpha
+    val = losses.alpha_loss(jnp.log(0.2), -logp, -2.0)
+    assert float(val) == pytest.approx(0.2 * np.mean([1 + 2, -0.5 + 2]), rel=1e-6)
+
+
+def test_tanh_gaussian_log_prob_matches_density():
+    """The tanh-corrected log-prob equals a numerical change of variables."""
+    import jax
+
+    mean, log_std = jnp.array([[0.3]]), jnp.array([[-0.5]])
+    a, logp = gaussian_sample(mean, log_std, jax.random.PRNGKey(3))
+    u = np.arctanh(float(a[0, 0]))
+    std = math.exp(-0.5)
+    dens_u = math.exp(-0.5 * ((u - 0.3) / std) ** 2) / (std * math.sqrt(2 * math.pi))
+    expected = math.log(dens_u / (1 - math.tanh(u) ** 2))
+    assert float(logp[0]) == pytest.approx(expected, rel=1e-4)

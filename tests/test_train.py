@@ -1,0 +1,77 @@
+"""The compiled loop: vmapped seeds equal seeds run one by one, every strategy trains, metrics."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from ucgr import envs
+from ucgr.evaluate import episode_metrics, rollout
+from ucgr.train import make_train
+
+
+def _leaves(tree):
+    return [np.asarray(x) for x in jax.tree.leaves(tree)]
+
+
+@pytest.mark.parametrize("method", ["crl", "ucgr", "mega"])
+def test_two_vmapped_seeds_train_and_match_sequential(tiny_cfg, method):
+    trainer = make_train(tiny_cfg.replace(method=method))
+    train = jax.jit(trainer.train)
+    keys = jnp.stack([jax.random.PRNGKey(0), jax.random.PRNGKey(1)])
+    carry_v, metrics_v = jax.jit(jax.vmap(trainer.train))(keys)
+    assert metrics_v["easy/success"].shape == (2, tiny_cfg.num_evals)
+    assert np.all(np.isfinite(np.asarray(metrics_v["train/critic_loss"])))
+    assert int(carry_v.learner.critic_opt[0].count[0]) == trainer.total_rounds * tiny_cfg.updates_per_round
+    for i in range(2):
+        carry_i, metrics_i = train(keys[i])
+        for a, b in zip(_leaves(carry_i.learner.critic), _leaves(jax.tree.map(lambda x: x[i], carry_v.learner.critic))):
+            np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-5)
+        for a, b in zip(_leaves(carry_i.learner.actor), _leaves(jax.tree.map(lambda x: x[i], carry_v.learner.actor))):
+            np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-5)
+    # the two seeds are different runs
+    w0, w1 = (np.asarray(jax.tree.leaves(carry_v.learner.critic)[0][i]) for i in range(2))
+    assert not np.allclose(w0, w1)
+
+
+def test_episode_metrics_on_scripted_trajectories():
+    # 2 episodes of 4 steps: the first at the goal on steps 2 and 3, the second never
+    succ = jnp.array([[0, 0], [1, 0], [1, 0], [0, 0]], bool)
+    dist = jnp.array([[2.0, 4.0], [0.1, 4.0], [0.0, 3.0], [1.0, 3.0]])
+    m = episode_metrics(succ, dist)
+    assert float(m["success"]) == pytest.approx(0.5)
+    assert float(m["maintenance"]) == pytest.approx((2 / 4 + 0) / 2)
+    assert float(m["distance"]) == pytest.approx(((2 + 0.1 + 0 + 1) / 4 + (4 + 4 + 3 + 3) / 4) / 2)
+
+
+def test_metrics_of_scripted_policies_in_the_maze():
+    task = envs.make("pointmaze-u")
+    T = task.episode_length
+    start = jnp.asarray(task.start_xy)[None]
+    far = jnp.asarray(task.eval_goals["hard"][:1])
+    goals = jnp.concatenate([start, far])
+    still = lambda obs, g: jnp.zeros((obs.shape[0], 2))
+    succ, dist, _ = rollout(task, still, goals, jax.random.PRNGKey(0))
+    assert succ.shape == (T, 2)
+    m0 = episode_metrics(succ[:, :1], dist[:, :1])
+    m1 = episode_metrics(succ[:, 1:], dist[:, 1:])
+    # standing still at the start: at the start goal all the time, never at the far goal
+    assert float(m0["success"]) == 1.0 and float(m0["maintenance"]) == 1.0
+    assert float(m0["distance"]) < 0.15
+    assert float(m1["success"]) == 0.0 and float(m1["maintenance"]) == 0.0
+    assert float(m1["distance"]) == pytest.approx(float(jnp.linalg.norm(far - start)), abs=0.15)
+
+
+def test_runner_writes_run_directory(tiny_cfg, tmp_path):
+    from ucgr.runner import run
+
+    res = run(tiny_cfg.replace(method="ucgr"), progress=False, run_dir=tmp_path / "run")
+    d = res.run_dir
+    for f in ("config.json", "metrics.csv", "metrics.jsonl", "params.msgpack", "summary.json"):
+        assert (d / f).is_file(), f
+    lines = (d / "metrics.csv").read_text().splitlines()
+    assert len(lines) == 1 + tiny_cfg.num_evals
+    assert len(list((d / "curriculum").glob("eval_*.png"))) == tiny_cfg.num_evals
+    from ucgr.plots import curriculum_gif
+
+    assert curriculum_gif(d).is_file()
