@@ -92,18 +92,22 @@ def cli():
 @cli.command()
 @click.option("--config", "config_file", type=str, default=None, help="TOML/YAML/JSON file of settings (flags override it)")
 @click.option("--quiet", is_flag=True, help="no progress bar")
+@click.option("--num-seeds", type=click.IntRange(min=1), default=1, show_default=True,
+              help="train seeds seed, seed+1, ... together, vmapped in one compiled program")
 @config_options
 @click.pass_context
-def train(ctx, config_file, quiet, **kwargs):
+def train(ctx, config_file, quiet, num_seeds, **kwargs):
     """Train one agent and write a run directory (config, metrics, curriculum frames, parameters)."""
     cfg = build_config(ctx, kwargs, config_file)
     from ucgr.runner import run
 
-    result = run(cfg, progress=not quiet)
-    last = result.rows[-1]
-    click.echo(f"done: {result.env_steps:,} steps in {result.wall_time:.0f}s "
+    seeds = list(range(cfg.seed, cfg.seed + num_seeds))
+    result = run(cfg, seeds=seeds, progress=not quiet)
+    last = [r for r in result.rows if r["eval"] == result.rows[-1]["eval"]]
+    fmt = lambda k: " ".join(f"{r[k]:.3f}" for r in last)
+    click.echo(f"done: {result.env_steps:,} steps per seed in {result.wall_time:.0f}s "
                f"(first update after {result.compile_time:.1f}s); "
-               f"easy success {last['easy/success']:.3f}, hard success {last['hard/success']:.3f}")
+               f"easy success {fmt('easy/success')}, hard success {fmt('hard/success')}")
     click.echo(f"results in {result.run_dir}")
 
 
