@@ -13,7 +13,7 @@ from pathlib import Path
 
 import click
 
-from ucgr.config import Config, ConfigError, SETTINGS, from_dict, validate
+from ucgr.config import Config, ConfigError, SETTINGS, closest, from_dict, validate
 
 
 def _flag_type(f):
@@ -84,6 +84,33 @@ def build_config(ctx: click.Context, kwargs: dict, config_file: str | None) -> C
     return validate(cfg)
 
 
+def resume_config(ctx, kwargs, config_file, run_dir, allow_change):
+    """The saved configuration of ``run_dir``, with only the settings named in ``allow_change``
+    allowed to differ from what the user typed now."""
+    saved_path = Path(run_dir) / "config.json"
+    if not saved_path.is_file():
+        raise ConfigError(f"cannot resume: no config.json in {run_dir}")
+    saved = json.loads(saved_path.read_text())
+    seeds = saved.pop("seeds", [saved.get("seed", 0)])
+    base = from_dict(saved)
+    asked = build_config(ctx, kwargs, config_file).to_dict() if (config_file or any(
+        ctx.get_parameter_source(k) == click.core.ParameterSource.COMMANDLINE for k in kwargs)) else base.to_dict()
+    allowed = {a.strip().replace("-", "_") for a in allow_change.split(",") if a.strip()}
+    for a in allowed:
+        if a not in SETTINGS:
+            raise ConfigError(f"--allow-change: unknown setting '{a}'{closest(a, SETTINGS)}")
+    typed = {k for k in kwargs if ctx.get_parameter_source(k) == click.core.ParameterSource.COMMANDLINE}
+    if config_file:
+        typed |= {k.replace("-", "_") for k in load_config_file(config_file)}
+    changes = {k: asked[k] for k in typed if k in SETTINGS and asked[k] != saved.get(k) and k != "run_dir"}
+    refused = sorted(set(changes) - allowed)
+    if refused:
+        k = refused[0]
+        raise ConfigError(f"cannot resume with a changed configuration: {k} was {saved.get(k)!r}, now "
+                          f"{changes[k]!r}; pass --allow-change {','.join(refused)} to allow it")
+    return validate(base.replace(**changes, run_dir=str(run_dir))), seeds
+
+
 @click.group(context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 110})
 def cli():
     """ucgr: unsupervised goal-conditioned RL with contrastive critics (UCGR, CRL, MEGA)."""
@@ -94,15 +121,22 @@ def cli():
 @click.option("--quiet", is_flag=True, help="no progress bar")
 @click.option("--num-seeds", type=click.IntRange(min=1), default=1, show_default=True,
               help="train seeds seed, seed+1, ... together, vmapped in one compiled program")
+@click.option("--resume", "resume_dir", type=str, default=None,
+              help="continue the run in this directory from its last checkpoint")
+@click.option("--allow-change", type=str, default="",
+              help="with --resume: comma-separated settings that may differ from the saved run")
 @config_options
 @click.pass_context
-def train(ctx, config_file, quiet, num_seeds, **kwargs):
+def train(ctx, config_file, quiet, num_seeds, resume_dir, allow_change, **kwargs):
     """Train one agent and write a run directory (config, metrics, curriculum frames, parameters)."""
-    cfg = build_config(ctx, kwargs, config_file)
     from ucgr.runner import run
 
-    seeds = list(range(cfg.seed, cfg.seed + num_seeds))
-    result = run(cfg, seeds=seeds, progress=not quiet)
+    if resume_dir:
+        cfg, seeds = resume_config(ctx, kwargs, config_file, resume_dir, allow_change)
+    else:
+        cfg = build_config(ctx, kwargs, config_file)
+        seeds = list(range(cfg.seed, cfg.seed + num_seeds))
+    result = run(cfg, seeds=seeds, progress=not quiet, run_dir=resume_dir, resume=bool(resume_dir))
     last = [r for r in result.rows if r["eval"] == result.rows[-1]["eval"]]
     fmt = lambda k: " ".join(f"{r[k]:.3f}" for r in last)
     click.echo(f"done: {result.env_steps:,} steps per seed in {result.wall_time:.0f}s "
@@ -167,6 +201,16 @@ def main(argv=None):
     except click.exceptions.Abort:
         click.echo("ucgr: interrupted", err=True)
         sys.exit(130)
+    except Exception as e:
+        from ucgr.runner import Interrupted, NonFiniteError
+
+        if isinstance(e, NonFiniteError):
+            click.echo(f"ucgr: error: {e}", err=True)
+            sys.exit(3)
+        if isinstance(e, Interrupted):
+            click.echo(f"ucgr: {e}", err=True)
+            sys.exit(130)
+        raise
     except click.exceptions.Exit as e:
         sys.exit(e.exit_code)
 

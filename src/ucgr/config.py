@@ -73,6 +73,8 @@ class Config:
     mega_q_cutoff: Optional[float] = _s(None, "mega: drop candidates whose critic value from the start is below this")
     # --- output -----------------------------------------------------------------------------
     run_dir: Optional[str] = _s(None, "output directory (default: runs/<date>-<env>-<method>-s<seed>)")
+    checkpoint_every: int = _s(1, "write a checkpoint every this many evaluations", lo=1)
+    keep_checkpoints: int = _s(2, "checkpoints kept (oldest removed first)", lo=1)
 
     # ---------------------------------------------------------------------------------------
     def replace(self, **kw) -> "Config":

@@ -48,6 +48,28 @@ class MetricsWriter:
         self.jsonl_path = run_dir / "metrics.jsonl"
         self.columns = None
 
+    def read(self) -> list[dict]:
+        if not self.jsonl_path.exists():
+            return []
+        rows = []
+        for line in self.jsonl_path.read_text().splitlines():
+            try:
+                rows.append(json.loads(line))
+            except json.JSONDecodeError:  # a row cut short by SIGKILL: dropped
+                break
+        return rows
+
+    def truncate(self, evals: int) -> list[dict]:
+        """Keep only rows of evaluations <= evals (those after a checkpoint are redone on resume)."""
+        rows = [r for r in self.read() if r["eval"] <= evals]
+        for path in (self.csv_path, self.jsonl_path):
+            if path.exists():
+                path.unlink()
+        if rows:
+            self.columns = None
+            self.write(rows)
+        return rows
+
     def write(self, rows: list[dict]):
         if self.columns is None:
             self.columns = list(rows[0].keys())
@@ -74,71 +96,121 @@ def _chunking(rounds: int, target: int = 10) -> tuple[int, int]:
     return 1, rounds
 
 
+class NonFiniteError(RuntimeError):
+    """A loss, gradient or parameter became NaN or infinite (exit code 3)."""
+
+
+class Interrupted(RuntimeError):
+    """SIGINT or SIGTERM: a checkpoint was written at the next safe point (exit code 130)."""
+
+
+# Test hook: poison the critic's parameters with NaN before the chunk of this evaluation (1-based).
+_POISON_ENV = "UCGR_TEST_POISON_EVAL"
+
+
 def run(cfg: Config, seeds: Sequence[int] | None = None, progress: bool = True,
-        run_dir: str | os.PathLike | None = None) -> RunResult:
-    """Train ``seeds`` (default: cfg.seed) of one configuration together, vmapped."""
+        run_dir: str | os.PathLike | None = None, resume: bool = False) -> RunResult:
+    """Train ``seeds`` (default: cfg.seed) of one configuration together, vmapped.
+
+    With ``resume``, continue the run in ``run_dir`` from its last checkpoint.
+    """
+    import jax.numpy as jnp
     from tqdm.auto import tqdm
 
+    from ucgr import checkpoint as ckpt
     from ucgr.train import make_train
 
     cfg = validate(cfg)
     seeds = list(seeds) if seeds is not None else [cfg.seed]
     out = Path(run_dir or cfg.run_dir or default_run_dir(cfg))
     out.mkdir(parents=True, exist_ok=True)
-    (out / "config.json").write_text(json.dumps({**cfg.to_dict(), "seeds": seeds}, indent=2) + "\n")
+    if not resume:
+        (out / "config.json").write_text(json.dumps({**cfg.to_dict(), "seeds": seeds}, indent=2) + "\n")
 
     trainer = make_train(cfg)
     keys = jax.vmap(jax.random.PRNGKey)(np.asarray(seeds, np.uint32))
     init = jax.jit(jax.vmap(trainer.init))
     chunk = jax.jit(jax.vmap(trainer.run_rounds, in_axes=(0, None, None)), static_argnums=2)
     evaluate = jax.jit(jax.vmap(trainer.evaluate))
+    finite = jax.jit(lambda c: {"parameters": jnp.all(jnp.array([jnp.all(jnp.isfinite(x)) for x in
+                                                                 jax.tree.leaves((c.learner.critic, c.learner.actor, c.learner.log_alpha))])),
+                                **{k: jnp.all(jnp.isfinite(v)) for k, v in c.stats.items()}})
     n_chunks, per_chunk = _chunking(trainer.rounds_per_eval)
     steps_per_chunk = per_chunk * cfg.steps_per_round * len(seeds)
+    ckdir = out / "checkpoints"
 
     writer = MetricsWriter(out)
     result = RunResult(run_dir=out)
+    e0, q0 = 0, 0
+    if resume:
+        like = jax.eval_shape(init, keys)
+        carry, e0, q0, found = ckpt.load_latest(ckdir, like)
+        result.rows = writer.truncate(e0)
     t_start = time.perf_counter()
+    done_steps = (cfg.prefill_rounds + (e0 * n_chunks + q0) * per_chunk) * cfg.steps_per_round * len(seeds)
     bar = tqdm(total=trainer.total_steps * len(seeds), unit="step", unit_scale=True, dynamic_ncols=True,
-               disable=not progress, desc=f"{cfg.env} {cfg.method}")
-    carry = jax.block_until_ready(init(keys))
-    bar.update(cfg.prefill_rounds * cfg.steps_per_round * len(seeds))
-    first_update = None
-    train_time = 0.0
-    for e in range(cfg.num_evals):
-        for q in range(n_chunks):
-            t0 = time.perf_counter()
-            carry = jax.block_until_ready(chunk(carry, e * trainer.rounds_per_eval + q * per_chunk, per_chunk))
-            dt = time.perf_counter() - t0
-            if first_update is None:
-                first_update = time.perf_counter() - t_start
-                result.compile_time = first_update
-            else:
-                train_time += dt
-            bar.update(steps_per_chunk)
-        carry, metrics, picture = evaluate(carry)
-        metrics = jax.device_get(metrics)
-        picture = jax.device_get(picture)
-        wall = time.perf_counter() - t_start
-        steps = int(metrics["env_steps"][0])
-        sps = (steps - (cfg.prefill_rounds + per_chunk) * cfg.steps_per_round) * len(seeds) / train_time \
-            if train_time > 0 else float("nan")
-        rows = []
-        for i, s in enumerate(seeds):
-            row = {"seed": s, "eval": e + 1, "env_steps": steps, "wall_time": round(wall, 3),
-                   "steps_per_sec": round(sps, 1)}
-            row.update({k: float(v[i]) for k, v in metrics.items() if k != "env_steps"})
-            rows.append(row)
-        writer.write(rows)
-        result.rows.extend(rows)
-        _save_picture(trainer, out, e + 1, jax.tree.map(lambda x: x[0], picture))
-        bar.set_postfix({"sps": f"{sps:,.0f}", "easy": f"{np.mean(metrics['easy/success']):.2f}",
-                         "hard": f"{np.mean(metrics['hard/success']):.2f}"}, refresh=True)
+               disable=not progress, desc=f"{cfg.env} {cfg.method}", initial=0)
+    if not resume:
+        carry = jax.block_until_ready(init(keys))
+    bar.update(done_steps)
+    if resume:
+        bar.write(f"resumed from {found.name}: evaluation {e0}, chunk {q0}")
+    poison = int(os.environ.get(_POISON_ENV, "0"))
+    first_update, train_time, trained_steps, sps = None, 0.0, 0, float("nan")
+    with ckpt.StopOnSignal() as stop:
+        for e in range(e0, cfg.num_evals):
+            for q in range(q0 if e == e0 else 0, n_chunks):
+                if poison == e + 1 and q == 0:
+                    carry = carry._replace(learner=carry.learner._replace(
+                        critic=jax.tree.map(lambda x: x * jnp.nan, carry.learner.critic)))
+                t0 = time.perf_counter()
+                carry = jax.block_until_ready(chunk(carry, e * trainer.rounds_per_eval + q * per_chunk, per_chunk))
+                dt = time.perf_counter() - t0
+                if first_update is None:
+                    first_update = result.compile_time = time.perf_counter() - t_start
+                else:
+                    train_time += dt
+                    trained_steps += steps_per_chunk
+                bad = [k for k, ok in jax.device_get(finite(carry)).items() if not np.all(ok)]
+                if bad:
+                    step = int(np.asarray(carry.env_steps)[0])
+                    last = ckpt.latest(ckdir)
+                    kept = f"last good checkpoint kept: {last}" if last else "no checkpoint was written yet"
+                    bar.close()
+                    raise NonFiniteError(f"non-finite {', '.join(bad)} during evaluation interval {e + 1} "
+                                         f"(by env step {step:,}); {kept}")
+                bar.update(steps_per_chunk)
+                if stop.requested:
+                    bar.close()
+                    path = ckpt.save(ckdir, carry, e, q + 1, cfg.keep_checkpoints)
+                    raise Interrupted(f"interrupted; checkpoint {path.name} written. Resume with: "
+                                      f"ucgr train --resume {out}")
+            carry, metrics, picture = evaluate(carry)
+            metrics = jax.device_get(metrics)
+            picture = jax.device_get(picture)
+            wall = time.perf_counter() - t_start
+            steps = int(metrics["env_steps"][0])
+            if trained_steps:
+                sps = trained_steps / train_time
+            rows = []
+            for i, s in enumerate(seeds):
+                row = {"seed": s, "eval": e + 1, "env_steps": steps, "wall_time": round(wall, 3),
+                       "steps_per_sec": round(sps, 1)}
+                row.update({k: float(v[i]) for k, v in metrics.items() if k != "env_steps"})
+                rows.append(row)
+            writer.write(rows)
+            result.rows.extend(rows)
+            _save_picture(trainer, out, e + 1, jax.tree.map(lambda x: x[0], picture))
+            if (e + 1) % cfg.checkpoint_every == 0 or e + 1 == cfg.num_evals:
+                ckpt.save(ckdir, carry, e + 1, 0, cfg.keep_checkpoints)
+            bar.set_postfix({"sps": f"{sps:,.0f}", "easy": f"{np.mean(metrics['easy/success']):.2f}",
+                             "hard": f"{np.mean(metrics['hard/success']):.2f}"}, refresh=True)
     bar.close()
     result.wall_time = time.perf_counter() - t_start
-    result.env_steps = steps
+    result.env_steps = int(np.asarray(carry.env_steps)[0])
     _save_params(out / "params.msgpack", carry.learner)
     summary = {"wall_time": result.wall_time, "time_to_first_update": result.compile_time,
-               "env_steps": steps, "steps_per_sec": sps, "seeds": seeds,
+               "env_steps": result.env_steps, "steps_per_sec": sps, "seeds": seeds,
                "final": {k: v for k, v in result.rows[-1].items() if "/" in k}}
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     return result
