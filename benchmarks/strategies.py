@@ -15,20 +15,13 @@ from ucgr.config import Config
 from ucgr.train import make_train
 
 
-def bench(cfg, rounds, reps):
+def prepare(cfg, rounds):
     tr = make_train(cfg)
     t0 = time.perf_counter()
     c = jax.block_until_ready(jax.jit(tr.init)(jax.random.PRNGKey(0)))
     f = jax.jit(tr.run_rounds, static_argnums=2)
     c = jax.block_until_ready(f(c, 0, rounds))
-    compile_s = time.perf_counter() - t0
-    ts = []
-    for i in range(reps):
-        t = time.perf_counter()
-        c = jax.block_until_ready(f(c, (i + 1) * rounds, rounds))
-        ts.append(time.perf_counter() - t)
-    med = sorted(ts)[len(ts) // 2]
-    return {"steps_per_sec": rounds * cfg.steps_per_round / med, "compile_s": compile_s, "median_s": med}
+    return {"f": f, "c": c, "compile_s": time.perf_counter() - t0, "times": [], "spr": cfg.steps_per_round}
 
 
 def main():
@@ -37,10 +30,21 @@ def main():
     p.add_argument("--rounds", type=int, default=16)
     p.add_argument("--reps", type=int, default=5)
     a = p.parse_args()
+    methods = ("crl", "ucgr", "mega")
+    runs = {m: prepare(Config(env=a.env, method=m), a.rounds) for m in methods}
+    # Interleave the methods' repetitions so that load from elsewhere hits them alike.
+    for i in range(a.reps):
+        for m in methods:
+            r = runs[m]
+            t = time.perf_counter()
+            r["c"] = jax.block_until_ready(r["f"](r["c"], (i + 1) * a.rounds, a.rounds))
+            r["times"].append(time.perf_counter() - t)
     out = {}
-    for m in ("crl", "ucgr", "mega"):
-        out[m] = bench(Config(env=a.env, method=m), a.rounds, a.reps)
-        print(f"{m:5s} {out[m]['steps_per_sec']:>9,.0f} env steps/s  (compile+first call {out[m]['compile_s']:.1f}s)",
+    for m in methods:
+        r = runs[m]
+        med = sorted(r["times"])[len(r["times"]) // 2]
+        out[m] = {"steps_per_sec": a.rounds * r["spr"] / med, "compile_s": r["compile_s"], "median_s": med}
+        print(f"{m:5s} {out[m]['steps_per_sec']:>9,.0f} env steps/s  (compile+first call {r['compile_s']:.1f}s)",
               flush=True)
     for m in ("ucgr", "mega"):
         print(f"{m}/crl = {out[m]['steps_per_sec'] / out['crl']['steps_per_sec']:.3f}")
