@@ -100,7 +100,7 @@ def test_config_file_and_flags_merge(tmp_path, monkeypatch):
         rows = [{"eval": 1, "easy/success": 0.0, "hard/success": 0.0}]
         env_steps, wall_time, compile_time, run_dir = 0, 0.0, 0.0, tmp_path
 
-    monkeypatch.setattr(ucgr.runner, "run", lambda cfg, seeds=None, progress=True: seen.setdefault("cfg", cfg) and R())
+    monkeypatch.setattr(ucgr.runner, "run", lambda cfg, **kw: seen.setdefault("cfg", cfg) and R())
     p = tmp_path / "c.toml"
     p.write_text('method = "mega"\nbatch_size = 128\nnum_envs = 64\n')
     cli.main(["train", "--config", str(p), "--batch-size", "64"])
