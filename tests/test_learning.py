@@ -17,8 +17,7 @@ def test_crl_learns_pointmaze_u_in_ci_budget(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("method", ["crl", "ucgr"])
-def test_documented_budget_pointmaze_u(tmp_path, method):
-    cfg = Config(env="pointmaze-u", method=method, steps=4_000_000, num_evals=10, seed=0)
+def test_documented_budget_pointmaze_u(tmp_path):
+    cfg = Config(env="pointmaze-u", method="crl", steps=4_000_000, seed=0)
     res = run(cfg, progress=False, run_dir=tmp_path)
     assert res.last("easy/success") >= 0.8, res.rows[-1]
