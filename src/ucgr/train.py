@@ -79,7 +79,6 @@ class Trainer:
                 self.goal_cell_mask[i * lay.width + j] = True
         self.start_xy = jnp.asarray(task.start_xy if task.start_xy is not None else np.zeros(2), jnp.float32)
         self.picture_xy = self._picture_grid()
-        self._update_metric_names = None
 
     # ------------------------------------------------------------------ helpers
     def _cell_index(self, xy):
