@@ -121,15 +121,27 @@ def cli():
 @click.option("--quiet", is_flag=True, help="no progress bar")
 @click.option("--num-seeds", type=click.IntRange(min=1), default=1, show_default=True,
               help="train seeds seed, seed+1, ... together, vmapped in one compiled program")
+@click.option("--distributed", is_flag=True,
+              help="join a multi-host run with jax.distributed (coordinator from the cluster's environment or "
+                   "JAX_COORDINATOR_ADDRESS, JAX_NUM_PROCESSES, JAX_PROCESS_ID)")
 @click.option("--resume", "resume_dir", type=str, default=None,
               help="continue the run in this directory from its last checkpoint")
 @click.option("--allow-change", type=str, default="",
               help="with --resume: comma-separated settings that may differ from the saved run")
 @config_options
 @click.pass_context
-def train(ctx, config_file, quiet, num_seeds, resume_dir, allow_change, **kwargs):
+def train(ctx, config_file, quiet, num_seeds, distributed, resume_dir, allow_change, **kwargs):
     """Train one agent and write a run directory (config, metrics, curriculum frames, parameters)."""
     from ucgr.runner import run
+
+    if distributed:
+        import os
+
+        from ucgr.parallel import init_distributed
+
+        n = os.environ.get("JAX_NUM_PROCESSES")
+        pid = os.environ.get("JAX_PROCESS_ID")
+        init_distributed(os.environ.get("JAX_COORDINATOR_ADDRESS"), int(n) if n else None, int(pid) if pid else None)
 
     if resume_dir:
         cfg, seeds = resume_config(ctx, kwargs, config_file, resume_dir, allow_change)
@@ -143,6 +155,44 @@ def train(ctx, config_file, quiet, num_seeds, resume_dir, allow_change, **kwargs
                f"(first update after {result.compile_time:.1f}s); "
                f"easy success {fmt('easy/success')}, hard success {fmt('hard/success')}")
     click.echo(f"results in {result.run_dir}")
+
+
+def _int_list(text: str, what: str) -> list[int]:
+    try:
+        vals = [int(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise ConfigError(f"{what} must be a comma-separated list of integers; got '{text}'") from None
+    if not vals or min(vals) < 1:
+        raise ConfigError(f"{what} must be positive integers; got '{text}'")
+    return vals
+
+
+@cli.command()
+@click.option("--config", "config_file", type=str, default=None, help="TOML/YAML/JSON file of settings")
+@click.option("--methods", type=str, default=None, help="comma-separated methods to compare (default: --method)")
+@click.option("--seeds", "seed_counts", type=str, default="1", show_default=True,
+              help="comma-separated numbers of vmapped seeds, e.g. 1,2,4,8")
+@click.option("--rounds", type=click.IntRange(min=1), default=8, show_default=True, help="training rounds per timed call")
+@click.option("--reps", type=click.IntRange(min=1), default=5, show_default=True, help="timed calls (median reported)")
+@click.option("--out", type=click.Path(dir_okay=False), default=None, help="write the figures as JSON here")
+@config_options
+@click.pass_context
+def bench(ctx, config_file, methods, seed_counts, rounds, reps, out, **kwargs):
+    """Steps per second: acting alone, updates alone, full training, vmapped seeds; peak memory."""
+    cfg = build_config(ctx, kwargs, config_file)
+    counts = _int_list(seed_counts, "--seeds")
+    names = [m.strip() for m in methods.split(",")] if methods else [cfg.method]
+    from ucgr.config import METHODS
+
+    for m in names:
+        if m not in METHODS:
+            raise ConfigError(f"--methods: unknown method '{m}'; choose from {', '.join(METHODS)}")
+    from ucgr.bench import bench as run_bench
+
+    res = run_bench(cfg, names, counts, rounds, reps, echo=click.echo)
+    if out:
+        Path(out).write_text(json.dumps(res, indent=2) + "\n")
+        click.echo(f"wrote {out}")
 
 
 @cli.command()

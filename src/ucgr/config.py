@@ -71,6 +71,7 @@ class Config:
     mega_bandwidth: float = _s(0.1, "mega: KDE bandwidth on standardised goals", lo=0.0, lo_open=True)
     mega_refit_every: int = _s(16, "mega: refit the KDE every this many rounds", lo=1)
     mega_q_cutoff: Optional[float] = _s(None, "mega: drop candidates whose critic value from the start is below this")
+    devices: int = _s(1, "local devices to shard environments and batches over (0: all)", lo=0)
     # --- output -----------------------------------------------------------------------------
     run_dir: Optional[str] = _s(None, "output directory (default: runs/<date>-<env>-<method>-s<seed>)")
     checkpoint_every: int = _s(1, "write a checkpoint every this many evaluations", lo=1)
@@ -184,6 +185,9 @@ def validate(cfg: Config) -> Config:
             f"num_evals*num_envs*unroll_length = {need}")
     if cfg.ucgr_candidates == "batch" and cfg.ucgr_subset > cfg.batch_size:
         raise ConfigError(f"ucgr_subset ({cfg.ucgr_subset}) is larger than the candidate batch ({cfg.batch_size})")
+    if cfg.devices > 1 and (cfg.num_envs % cfg.devices or cfg.batch_size % cfg.devices):
+        raise ConfigError(f"num_envs ({cfg.num_envs}) and batch_size ({cfg.batch_size}) must be divisible by "
+                          f"devices ({cfg.devices})")
     if cfg.mega_candidates > cfg.mega_kde_samples:
         raise ConfigError(
             f"mega_candidates ({cfg.mega_candidates}) is larger than mega_kde_samples ({cfg.mega_kde_samples})")

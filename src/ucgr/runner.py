@@ -128,6 +128,7 @@ def run(cfg: Config, seeds: Sequence[int] | None = None, progress: bool = True,
         (out / "config.json").write_text(json.dumps({**cfg.to_dict(), "seeds": seeds}, indent=2) + "\n")
 
     trainer = make_train(cfg)
+    place = _placement(cfg, trainer)
     keys = jax.vmap(jax.random.PRNGKey)(np.asarray(seeds, np.uint32))
     init = jax.jit(jax.vmap(trainer.init))
     chunk = jax.jit(jax.vmap(trainer.run_rounds, in_axes=(0, None, None)), static_argnums=2)
@@ -145,13 +146,14 @@ def run(cfg: Config, seeds: Sequence[int] | None = None, progress: bool = True,
     if resume:
         like = jax.eval_shape(init, keys)
         carry, e0, q0, found = ckpt.load_latest(ckdir, like)
+        carry = place(carry)
         result.rows = writer.truncate(e0)
     t_start = time.perf_counter()
     done_steps = (cfg.prefill_rounds + (e0 * n_chunks + q0) * per_chunk) * cfg.steps_per_round * len(seeds)
     bar = tqdm(total=trainer.total_steps * len(seeds), unit="step", unit_scale=True, dynamic_ncols=True,
                disable=not progress, desc=f"{cfg.env} {cfg.method}", initial=0)
     if not resume:
-        carry = jax.block_until_ready(init(keys))
+        carry = jax.block_until_ready(place(init(keys)))
     bar.update(done_steps)
     if resume:
         bar.write(f"resumed from {found.name}: evaluation {e0}, chunk {q0}")
@@ -214,6 +216,22 @@ def run(cfg: Config, seeds: Sequence[int] | None = None, progress: bool = True,
                "final": {k: v for k, v in result.rows[-1].items() if "/" in k}}
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     return result
+
+
+def _placement(cfg: Config, trainer):
+    """Shard the carry over ``cfg.devices`` local devices (identity for one device)."""
+    from ucgr.config import ConfigError
+    from ucgr import parallel
+
+    n = cfg.devices or jax.device_count()
+    if n == 1:
+        return lambda carry: carry
+    if cfg.num_envs % n or cfg.batch_size % n:
+        raise ConfigError(f"num_envs ({cfg.num_envs}) and batch_size ({cfg.batch_size}) must be divisible by "
+                          f"the {n} devices")
+    mesh = parallel.make_mesh(n)
+    trainer.constrain_batch = parallel.batch_constraint(mesh)
+    return lambda carry: jax.device_put(carry, parallel.carry_shardings(carry, mesh, seed_axis=True))
 
 
 def _save_params(path: Path, learner_state):

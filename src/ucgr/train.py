@@ -79,6 +79,8 @@ class Trainer:
                 self.goal_cell_mask[i * lay.width + j] = True
         self.start_xy = jnp.asarray(task.start_xy if task.start_xy is not None else np.zeros(2), jnp.float32)
         self.picture_xy = self._picture_grid()
+        # Set by the driver when the run is sharded over devices: pins each batch to the device axis.
+        self.constrain_batch = lambda batch: batch
 
     # ------------------------------------------------------------------ helpers
     def _cell_index(self, xy):
@@ -186,7 +188,7 @@ class Trainer:
 
         def update(ls, k):
             k_batch, k_loss = jax.random.split(k)
-            batch = replay.sample(c.buffer, k_batch, cfg.batch_size, cfg.gamma)
+            batch = self.constrain_batch(replay.sample(c.buffer, k_batch, cfg.batch_size, cfg.gamma))
             ls, metrics, side = self.learner.update(ls, batch, k_loss)
             return ls, (metrics, batch, side)
 

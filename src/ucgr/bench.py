@@ -1,0 +1,129 @@
+"""Throughput benchmarks: acting alone, updates alone, full training, vmapped seeds, peak memory.
+
+Every figure is the median of ``reps`` timed calls after a warm-up call that compiles; compilation
+time is reported apart. When several methods or seed counts are measured, their repetitions are
+interleaved so that load from elsewhere on the machine hits them alike.
+"""
+
+from __future__ import annotations
+
+import resource
+import time
+from typing import Sequence
+
+import jax
+import jax.numpy as jnp
+
+from ucgr.config import Config, validate
+from ucgr.crl import buffer as replay
+
+
+def _timed(fn, state, reps_state):
+    t = time.perf_counter()
+    out = jax.block_until_ready(fn(state, *reps_state))
+    return out, time.perf_counter() - t
+
+
+class _Case:
+    """One compiled function and its state, timed call by call."""
+
+    def __init__(self, name, fn, state, steps_per_call, args_of_call=lambda i: ()):
+        self.name, self.fn, self.state, self.steps = name, fn, state, steps_per_call
+        self.args_of_call = args_of_call
+        t0 = time.perf_counter()
+        self.state = jax.block_until_ready(fn(state, *args_of_call(0)))
+        self.compile_s = time.perf_counter() - t0
+        self.times = []
+        self.calls = 1
+
+    def once(self):
+        self.state, dt = _timed(self.fn, self.state, self.args_of_call(self.calls))
+        self.calls += 1
+        self.times.append(dt)
+
+    def report(self):
+        med = sorted(self.times)[len(self.times) // 2]
+        return {"per_sec": self.steps / med, "median_s": med, "compile_s": self.compile_s, "reps": len(self.times)}
+
+
+def _cases(cfg: Config, rounds: int, seeds: Sequence[int], parts: bool):
+    from ucgr.train import make_train
+
+    tr = make_train(cfg)
+    cases = []
+    t0 = time.perf_counter()
+    carry = jax.block_until_ready(jax.jit(tr.init)(jax.random.PRNGKey(0)))
+    init_s = time.perf_counter() - t0
+    if parts:
+        def acting(c):
+            def body(c, k):
+                return tr._rollout(c, c.goal, k, random_policy=False), None
+            return jax.lax.scan(body, c, jax.random.split(c.key, rounds))[0]
+
+        def updates(c):
+            def body(ls, k):
+                b = replay.sample(c.buffer, k, cfg.batch_size, cfg.gamma)
+                return tr.learner.update(ls, b, k)[0], None
+            ls = jax.lax.scan(body, c.learner, jax.random.split(c.key, rounds * cfg.updates_per_round))[0]
+            return c._replace(learner=ls, key=jax.random.fold_in(c.key, 1))
+
+        cases.append(_Case(f"{cfg.method}/acting", jax.jit(acting), carry, rounds * cfg.steps_per_round))
+        cases.append(_Case(f"{cfg.method}/updates", jax.jit(updates), carry, rounds * cfg.updates_per_round))
+    for n in seeds:
+        c = carry if n == 1 else jax.block_until_ready(
+            jax.jit(jax.vmap(tr.init))(jax.vmap(jax.random.PRNGKey)(jnp.arange(n, dtype=jnp.uint32))))
+        f = (jax.jit(tr.run_rounds, static_argnums=2) if n == 1 else
+             jax.jit(jax.vmap(tr.run_rounds, in_axes=(0, None, None)), static_argnums=2))
+        cases.append(_Case(f"{cfg.method}/train/seeds={n}", f, c, n * rounds * cfg.steps_per_round,
+                           lambda i: (i * rounds, rounds)))
+    return cases, init_s
+
+
+def peak_memory() -> dict:
+    out = {"host_peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
+    stats = jax.devices()[0].memory_stats() if hasattr(jax.devices()[0], "memory_stats") else None
+    if stats and "peak_bytes_in_use" in stats:
+        out["device_peak_mib"] = stats["peak_bytes_in_use"] / 2 ** 20
+    return out
+
+
+def bench(cfg: Config, methods: Sequence[str] | None = None, seeds: Sequence[int] = (1,), rounds: int = 8,
+          reps: int = 5, parts: bool = True, echo=print) -> dict:
+    """Measure ``methods`` (default: cfg.method) at otherwise identical settings."""
+    methods = list(methods or [cfg.method])
+    all_cases, results = [], {"config": validate(cfg).to_dict(), "device": str(jax.devices()[0]),
+                               "rounds_per_call": rounds, "methods": {}}
+    for m in methods:
+        cases, init_s = _cases(cfg.replace(method=m), rounds, seeds, parts)
+        results["methods"][m] = {"init_and_prefill_s": init_s}
+        all_cases += cases
+        echo(f"compiled {m}: " + ", ".join(f"{c.name.split('/', 1)[1]} {c.compile_s:.1f}s" for c in cases))
+    for _ in range(reps):
+        for c in all_cases:
+            c.once()
+    for c in all_cases:
+        m, what = c.name.split("/", 1)
+        results["methods"][m][what] = c.report()
+    results["memory"] = peak_memory()
+    for m, r in results["methods"].items():
+        if "acting" in r:
+            echo(f"{m:5s} acting alone   {r['acting']['per_sec']:>12,.0f} env steps/s")
+            echo(f"{m:5s} updates alone  {r['updates']['per_sec']:>12,.1f} updates/s "
+                 f"(batch {cfg.batch_size})")
+        base = None
+        for n in seeds:
+            t = r[f"train/seeds={n}"]
+            base = base or t["per_sec"]
+            echo(f"{m:5s} training, {n} seed{'s' if n > 1 else ' '} {t['per_sec']:>10,.0f} env steps/s in all"
+                 f" ({t['per_sec'] / base:.2f}x one seed; compile {t['compile_s']:.1f}s)")
+    if "crl" in results["methods"] and len(methods) > 1:
+        ref = results["methods"]["crl"]["train/seeds=1"]["per_sec"]
+        for m in methods:
+            if m != "crl":
+                ratio = results["methods"][m]["train/seeds=1"]["per_sec"] / ref
+                results["methods"][m]["ratio_to_crl"] = ratio
+                echo(f"{m}/crl training throughput = {ratio:.3f}")
+    mem = results["memory"]
+    echo("peak memory: host RSS {:.0f} MiB".format(mem["host_peak_rss_mib"]) +
+         (f", device {mem['device_peak_mib']:.0f} MiB" if "device_peak_mib" in mem else ""))
+    return results

@@ -1,0 +1,64 @@
+"""Sharding a run over local devices, and joining several hosts.
+
+Environments (and everything laid out per environment: env states, commanded goals, the replay
+buffer's env axis) are split over a one-axis mesh ``env``; parameters, optimiser states and the
+goal pool are replicated. Each update's batch is constrained to the same axis, so every device
+computes its share of the loss and XLA's partitioner averages the gradients across devices. The
+program is the same one; only its inputs' placement changes, and jax.random is partitionable, so a
+sharded run computes the same numbers as a one-device run up to floating-point reduction order.
+"""
+
+from __future__ import annotations
+
+import jax
+from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
+import numpy as np
+
+AXIS = "env"
+
+
+def make_mesh(n_devices: int) -> Mesh:
+    devs = jax.devices()
+    if n_devices > len(devs):
+        from ucgr.config import ConfigError
+
+        raise ConfigError(f"devices ({n_devices}) is more than the {len(devs)} available ({devs[0].platform})")
+    return Mesh(np.asarray(devs[:n_devices]), (AXIS,))
+
+
+def carry_shardings(carry, mesh: Mesh, seed_axis: bool):
+    """NamedShardings for a training carry: env-major leaves split, the rest replicated."""
+    off = 1 if seed_axis else 0
+    repl = NamedSharding(mesh, P())
+
+    def split(axis):
+        def f(x):
+            parts = [None] * x.ndim
+            parts[axis + off] = AXIS
+            return NamedSharding(mesh, P(*parts))
+        return f
+
+    s = jax.tree.map(lambda _: repl, carry)
+    b = carry.buffer
+    return s._replace(
+        env=jax.tree.map(split(0), carry.env), t=split(0)(carry.t), ep_id=split(0)(carry.ep_id),
+        goal=split(0)(carry.goal),
+        buffer=s.buffer._replace(obs=split(1)(b.obs), action=split(1)(b.action),
+                                 next_goal=split(1)(b.next_goal), ep_id=split(1)(b.ep_id)))
+
+
+def batch_constraint(mesh: Mesh):
+    """A function that pins a batch's leading (example) axis to the device axis."""
+    def constrain(batch):
+        return jax.tree.map(
+            lambda x: jax.lax.with_sharding_constraint(x, NamedSharding(mesh, P(AXIS, *([None] * (x.ndim - 1))))),
+            batch)
+    return constrain
+
+
+def init_distributed(coordinator: str | None = None, num_processes: int | None = None,
+                     process_id: int | None = None):
+    """Join a multi-host run (``jax.distributed``); with no arguments, read the cluster's environment."""
+    kw = {k: v for k, v in (("coordinator_address", coordinator), ("num_processes", num_processes),
+                            ("process_id", process_id)) if v is not None}
+    jax.distributed.initialize(**kw)
