@@ -69,6 +69,8 @@ def _cases(cfg: Config, rounds: int, seeds: Sequence[int], parts: bool):
 
         cases.append(_Case(f"{cfg.method}/acting", jax.jit(acting), carry, rounds * cfg.steps_per_round))
         cases.append(_Case(f"{cfg.method}/updates", jax.jit(updates), carry, rounds * cfg.updates_per_round))
+        eval_steps = 2 * cfg.eval_episodes * tr.task.episode_length
+        cases.append(_Case(f"{cfg.method}/evaluate", jax.jit(lambda c: tr.evaluate(c)[0]), carry, eval_steps))
     for n in seeds:
         c = carry if n == 1 else jax.block_until_ready(
             jax.jit(jax.vmap(tr.init))(jax.vmap(jax.random.PRNGKey)(jnp.arange(n, dtype=jnp.uint32))))
@@ -92,7 +94,7 @@ def bench(cfg: Config, methods: Sequence[str] | None = None, seeds: Sequence[int
     """Measure ``methods`` (default: cfg.method) at otherwise identical settings."""
     methods = list(methods or [cfg.method])
     all_cases, results = [], {"config": validate(cfg).to_dict(), "device": str(jax.devices()[0]),
-                               "rounds_per_call": rounds, "methods": {}}
+                               "rounds_per_call": rounds, "rounds_per_eval": cfg.rounds_per_eval, "methods": {}}
     for m in methods:
         cases, init_s = _cases(cfg.replace(method=m), rounds, seeds, parts)
         results["methods"][m] = {"init_and_prefill_s": init_s}
@@ -110,6 +112,9 @@ def bench(cfg: Config, methods: Sequence[str] | None = None, seeds: Sequence[int
             echo(f"{m:5s} acting alone   {r['acting']['per_sec']:>12,.0f} env steps/s")
             echo(f"{m:5s} updates alone  {r['updates']['per_sec']:>12,.1f} updates/s "
                  f"(batch {cfg.batch_size})")
+            ev = r["evaluate"]["median_s"]
+            interval = results["rounds_per_eval"] * cfg.steps_per_round / r[f"train/seeds={seeds[0]}"]["per_sec"] * seeds[0]
+            echo(f"{m:5s} one evaluation {ev:>12.3f} s ({100 * ev / (ev + interval):.1f}% of an evaluation interval)")
         base = None
         for n in seeds:
             t = r[f"train/seeds={n}"]

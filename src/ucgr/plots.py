@@ -36,7 +36,7 @@ def curriculum_frame(trainer, picture: dict, path: Path, index: int):
         im = ax.imshow(s, cmap="viridis_r", extent=ext, interpolation="bilinear", zorder=1)
         fig.colorbar(im, ax=ax, fraction=0.04, pad=0.02).set_label(_SCORE_LABEL.get(cfg.method, "score"), fontsize=7)
     _draw_walls(ax, lay, size)
-    xy = lambda g: np.asarray(g)[:, :2]
+    xy = lambda g: np.asarray(task.goal_xy(np.asarray(g)))
     ach = xy(picture["achieved"])
     ax.scatter(ach[:, 1], ach[:, 0], s=2, c="white", alpha=0.35, lw=0, zorder=3, label="achieved")
     n = int(picture["commanded_n"])

@@ -11,13 +11,26 @@ from ucgr.envs.base import Task
 _MAZES = {"u": "U", "big": "Big", "hardest": "Hardest"}
 TASKS = {f"pointmaze-{k}": (f"point mass in the {v} maze", GOAL_SPACES) for k, v in _MAZES.items()}
 TASKS["pointmaze-custom"] = ("point mass in your own layout (--maze FILE)", GOAL_SPACES)
+# Navix gridworlds (ucgr.envs.navix_tasks); other sizes (navix-empty-16x16, navix-doorkey-5x5,
+# navix-keycorridor-s6r3, ...) are accepted too: see navix_tasks.names().
+TASKS["navix-empty"] = ("Navix empty 8x8 room: reach the goal tile", GOAL_SPACES)
+TASKS["navix-fourrooms"] = ("Navix FourRooms 19x19: reach the goal tile", GOAL_SPACES)
+TASKS["navix-doorkey"] = ("Navix DoorKey 8x8: fetch the key, open the door, reach the goal", GOAL_SPACES)
+TASKS["navix-keycorridor-s3r2"] = ("Navix KeyCorridor S3R2: key, locked door, pick up the ball", GOAL_SPACES)
+TASKS["navix-keycorridor-s3r3"] = ("Navix KeyCorridor S3R3: key, locked door, pick up the ball", GOAL_SPACES)
+
+
+def _navix_known(name: str) -> bool:
+    from ucgr.envs import navix_tasks  # cheap: Navix itself is imported only when a task is built
+
+    return navix_tasks.known(name)
 
 
 def check_task(cfg) -> None:
     """Raise ConfigError if the task, its goal space or its maze file is unusable."""
-    if cfg.env not in TASKS:
+    if cfg.env not in TASKS and not _navix_known(cfg.env):
         raise ConfigError(f"unknown task '{cfg.env}'{closest(cfg.env, TASKS)}; tasks: {', '.join(TASKS)}")
-    spaces = TASKS[cfg.env][1]
+    spaces = TASKS[cfg.env][1] if cfg.env in TASKS else GOAL_SPACES
     if cfg.goal not in spaces:
         raise ConfigError(f"task {cfg.env} has no goal space '{cfg.goal}'; it has: {', '.join(spaces)}")
     if cfg.env == "pointmaze-custom":
@@ -49,6 +62,10 @@ def make(name: str, goal: str = "substate", *, maze: str | None = None, success_
         layout = load_layout(maze) if variant == "custom" else BUILTIN[variant]
         return make_point_maze(layout, goal=goal, success_radius=success_radius,
                                episode_length=episode_length or None, name=name)
+    if family == "navix":
+        from ucgr.envs.navix_tasks import make_navix
+
+        return make_navix(name, goal=goal, episode_length=episode_length or None)
     raise ConfigError(f"unknown task '{name}'")
 
 

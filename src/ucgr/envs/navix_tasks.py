@@ -35,16 +35,19 @@ Discrete, ``action_dim = 7``, MiniGrid's set (Navix's default): 0 turn left (cou
 needs the matching key in hand; doors never close again, as in Navix), 6 done (no-op). Directions
 are 0 east (column + 1), 1 south (row + 1), 2 west, 3 north.
 
-The player holds one object at a time, as in MiniGrid. Three departures from Navix 0.7.4, which
-in these cases does not follow MiniGrid (all in :func:`_make_step`/:func:`_fix_initial`):
+The player holds one object at a time, as in MiniGrid. Departures from Navix 0.7.4, which
+in these cases does not follow MiniGrid (see :func:`_make_step` and :func:`_fix_initial`):
 
 * *pick up* with a full hand does nothing (Navix would overwrite the pocket and lose the first
   key), and picks up KeyCorridor's ball too (Navix's ``pickup`` only knows keys, so its
   KeyCorridor cannot be solved);
 * *drop* is ours: it puts the held key or ball on the cell in front if that cell is empty floor
   (no wall, door, goal or object) and empties the hand (Navix's ``drop`` never empties the pocket);
-* KeyCorridor's locked door is created by Navix with ``open=2``, which makes it walkable and gives
-  the symbolic state 254; it is reset to closed-and-locked, so the key is needed, as in MiniGrid.
+* KeyCorridor's doors sit on cells that Navix's base grid keeps as wall (-1), so no door can ever
+  be passed, open or not; the base grid is cleared under every door at reset (Navix's DoorKey does
+  the same for its door);
+* KeyCorridor's locked door is created by Navix with ``open=2`` (symbolic state 254, and it would
+  count as walkable); it is reset to closed-and-locked, so the key is needed, as in MiniGrid.
 
 Termination
 -----------
@@ -220,15 +223,18 @@ def _observe(nstate, H, W):
 
 
 def _fix_initial(ts):
-    """Clear events; make KeyCorridor's ``open=2`` door closed and locked (see module docstring)."""
+    """Clear events; KeyCorridor: floor under the doors, ``open=2`` door closed and locked (module docstring)."""
     from navix.states import EventsManager
 
     s = ts.state
     ents = dict(s.entities)
+    grid = s.grid
     if "door" in ents:
         d = ents["door"]
         ents["door"] = d.replace(open=jnp.where(d.open == 1, d.open, jnp.zeros_like(d.open)))
-    return ts.replace(state=s.replace(entities=ents, events=EventsManager()))
+        pos = d.position.reshape(-1, 2)
+        grid = grid.at[pos[:, 0], pos[:, 1]].set(0)
+    return ts.replace(state=s.replace(grid=grid, entities=ents, events=EventsManager()))
 
 
 def _cast_like(tree, ref):
@@ -442,6 +448,48 @@ class _Built:
     layout: Any
     plan: tuple
     solved_obs: np.ndarray
+    replay: Any                   # compiled (REPLAY_CHUNK * k,) actions -> per-step (obs, terminated, t)
+
+
+REPLAY_CHUNK = 128
+# One-off computations (the layout's reset, scripted replays) are compiled with XLA's cheapest
+# settings: XLA:CPU needs seconds to optimise Navix's KeyCorridor reset, which runs once.
+_QUICK = {"xla_backend_optimization_level": 0, "xla_llvm_disable_expensive_passes": True}
+
+
+def _compile_once(fn, *args):
+    return jax.jit(fn).lower(*args).compile(compiler_options=_QUICK)
+
+
+def _make_replay(step, init_ts, init_obs):
+    def run(acts):
+        st0 = NavixState(jax.tree.map(jnp.asarray, init_ts), jnp.asarray(init_obs))
+
+        def body(st, a):
+            st2, term = step(st, a)
+            return st2, (st2.obs, term, st2.timestep.t)
+
+        return jax.lax.scan(body, st0, acts)[1]
+
+    compiled = {}
+
+    def replay(acts):
+        n = acts.shape[0]
+        if n not in compiled:
+            compiled[n] = _compile_once(run, acts)
+        return compiled[n](acts)
+
+    return replay
+
+
+def _run_replay(fn, actions):
+    n = len(actions)
+    if n == 0:
+        raise ValueError("replay needs at least one action")
+    padded = np.full(-(-n // REPLAY_CHUNK) * REPLAY_CHUNK, DONE, np.int32)
+    padded[:n] = np.asarray(actions, np.int32)
+    obs, term, t = jax.device_get(fn(jnp.asarray(padded)))
+    return obs[:n], term[:n], t[:n]
 
 
 def _family(name):
@@ -458,18 +506,21 @@ def _build(name: str, layout_seed: int) -> _Built:
 
     env = nx.make(navix_id(name), observation_fn=nx.observations.none)
     tiny_cache = RenderingCache(patches=jnp.zeros((1, 1, 1, 3), jnp.uint8))  # we never render RGB
-    ts = jax.jit(lambda k: env.reset(k, tiny_cache))(jax.random.PRNGKey(int(layout_seed)))
-    ts = _fix_initial(ts)
-    init_ts = jax.device_get(ts)
-    s = init_ts.state
     H, W = int(env.height), int(env.width)
+
+    def initial(k):
+        ts = _fix_initial(env.reset(k, tiny_cache))
+        return ts, _symbol_grid(ts.state, H, W), _observe(ts.state, H, W)
+
+    key0 = jax.random.PRNGKey(int(layout_seed))
+    init_ts, sym, init_obs = jax.device_get(_compile_once(initial, key0)(key0))
+    s = init_ts.state
     ents = s.entities
     ball_name = next((k for k, e in ents.items() if isinstance(e, Ball)), None)
     goal_name = next((k for k, e in ents.items() if isinstance(e, Goal)), None)
     has_key = "key" in ents
     step = _make_step(env, init_ts, H, W, ball_name, has_key)
 
-    sym = np.asarray(jax.jit(lambda st: _symbol_grid(st, H, W))(s))
     player = ents["player"]
     start = tuple(int(v) for v in _positions(player)[0])
     start_dir = int(np.asarray(player.direction).reshape(-1)[0])
@@ -513,20 +564,14 @@ def _build(name: str, layout_seed: int) -> _Built:
     family = _family(name)
     plan = _plan(world, family)
 
-    init_obs = np.asarray(jax.jit(lambda st: _observe(st, H, W))(s))
-
-    def run(acts):
-        st0 = NavixState(jax.tree.map(jnp.asarray, init_ts), jnp.asarray(init_obs))
-        return jax.lax.scan(lambda st, a: (step(st, a)[0], None), st0, acts)[0]
-
-    final = jax.jit(run)(jnp.asarray(plan, jnp.int32))
-    solved_obs = np.asarray(final.obs)
+    replay_fn = _make_replay(step, init_ts, init_obs)
+    solved_obs = _run_replay(replay_fn, plan)[0][-1]
     built = _Built(env=env, step=step, init_ts=init_ts, init_obs=init_obs, H=H, W=W, family=family,
                    door_cells=door_cells, has_key=has_key, has_ball=ball_name is not None,
                    goal_cell=goal_cell, start=start, start_dir=start_dir, layout=layout,
-                   plan=tuple(plan), solved_obs=solved_obs)
+                   plan=tuple(plan), solved_obs=solved_obs, replay=replay_fn)
     # the replayed script must solve the task in the real dynamics
-    sub = np.asarray(_decoder(built)(jnp.asarray(solved_obs)))
+    sub = np.asarray(jax.jit(_decoder(built))(solved_obs))
     ok = sub[4] == 1.0 if family == "keycorridor" else tuple(sub[:2].astype(int)) == goal_cell
     if not ok or (world.pos != tuple(sub[:2].astype(int))):
         raise RuntimeError(f"{name}: the scripted solution does not solve the task "
@@ -612,7 +657,7 @@ def make_navix(name: str, goal: str = "substate", *, layout_seed: int = 0,
         def goal_xy(g):
             return jnp.asarray(g, jnp.float32)[..., :2]
 
-        base = np.asarray(decode(jnp.asarray(init_obs)))
+        base = np.asarray(jax.jit(decode)(init_obs))
 
         def xy_to_goal(xy):
             xy = jnp.asarray(xy, jnp.float32)[..., :2]
@@ -620,7 +665,7 @@ def make_navix(name: str, goal: str = "substate", *, layout_seed: int = 0,
             return jnp.concatenate([xy, rest], axis=-1)
 
         full_distance = None
-        solved = np.asarray(decode(jnp.asarray(b.solved_obs)), np.float32)
+        solved = np.asarray(jax.jit(decode)(b.solved_obs), np.float32)
     else:
         goal_dim = obs_dim
 
@@ -674,6 +719,13 @@ def make_navix(name: str, goal: str = "substate", *, layout_seed: int = 0,
 def solution(name: str, layout_seed: int = 0) -> list:
     """The scripted action sequence whose end state defines the evaluation goal."""
     return list(_build(name, int(layout_seed)).plan)
+
+
+def replay(name: str, actions, layout_seed: int = 0):
+    """Run ``actions`` from the task's reset state through its ``step`` (one compiled scan per
+    task, padded with no-ops to a multiple of 128). Returns numpy arrays, one row per action:
+    obs after the action ``(n, obs_dim)``, terminated ``(n,)``, Navix's step counter ``(n,)``."""
+    return _run_replay(_build(name, int(layout_seed)).replay, list(actions))
 
 
 def ascii_grid(obs, H: int, W: int) -> str:

@@ -1,0 +1,243 @@
+"""Navix gridworld tasks: observations, goal maps, scripted solutions, no termination, jit/vmap.
+
+Hand-checked facts are for the default fixed layouts (layout_seed=0) of Navix 0.7.4.
+"""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+pytest.importorskip("navix")
+
+from ucgr import envs  # noqa: E402
+from ucgr.config import Config, ConfigError  # noqa: E402
+from ucgr.envs import navix_tasks as nt  # noqa: E402
+
+L, R, F, PICK, DROP, TOGGLE, DONE = range(7)
+
+# Hand-written solutions of the fixed layouts (see the pictures in the tests below).
+EMPTY_SOLUTION = [F] * 5 + [R] + [F] * 5
+DOORKEY_SOLUTION = [R, F, PICK,                  # face the key from (2, 1), pick it up
+                    L, F, R, F, L, TOGGLE,       # to (3, 2) facing east, unlock the door (3, 3)
+                    F, F, F, F, R, F, F, F]      # through the door, down to the goal (6, 6)
+KC32_SOLUTION = [R, R, F, F, R, TOGGLE, F, PICK,  # open (3, 2), pick up the key at (3, 1)
+                 R, R, F, L, F, F, R, TOGGLE, F,  # back up the corridor, unlock (1, 4), step in
+                 R, R, DROP, L, L, PICK]          # drop the key on (1, 3), pick up the ball (1, 5)
+
+
+@pytest.fixture(scope="module")
+def tasks():
+    out = {}
+    for name in nt.MAIN_TASKS:
+        out[name, "substate"] = envs.make(name, "substate")
+        out[name, "full"] = envs.make(name, "full")
+    return out
+
+
+def _sym(obs, task):
+    lay = task.layout
+    return np.round(np.asarray(obs).reshape(lay.height, lay.width, 3) * nt.CHANNEL_MAX).astype(int)
+
+
+def _vsuccess(t):
+    return jax.jit(jax.vmap(t.success, (0, None)))
+
+
+def _player(state):
+    p = state.timestep.state.get_player()
+    return tuple(int(v) for v in np.asarray(p.position)), int(p.direction), int(p.pocket)
+
+
+# ------------------------------------------------------------------ registry
+def test_registry_names_and_lengths():
+    for name in nt.MAIN_TASKS:
+        assert name in envs.TASKS and envs.TASKS[name][1] == ("substate", "full")
+    for name in ("navix-empty-16x16", "navix-doorkey-5x5", "navix-keycorridor-s6r3", "navix-empty-8x8"):
+        envs.check_task(Config(env=name, goal="full"))
+    for bad in ("navix-empty-7x7", "navix-keycorridor-s3r4", "navix-doorkey-random-8x8"):
+        with pytest.raises(ConfigError):
+            envs.check_task(Config(env=bad))
+    assert nt.navix_id("navix-keycorridor-s3r2") == "Navix-KeyCorridorS3R2-v0"
+    assert nt.navix_id("navix-empty-16x16") == "Navix-Empty-16x16-v0"
+    lengths = {"navix-empty": 256, "navix-empty-16x16": 1024, "navix-fourrooms": 100, "navix-doorkey": 640,
+               "navix-doorkey-5x5": 250, "navix-keycorridor-s3r2": 270, "navix-keycorridor-s6r3": 1080}
+    assert {n: nt.default_episode_length(n) for n in lengths} == lengths
+
+
+def test_task_facts(tasks):
+    for (name, space), t in tasks.items():
+        assert t.discrete and t.action_dim == 7
+        lay = t.layout
+        assert t.obs_dim == lay.height * lay.width * 3
+        assert t.goal_dim == (t.obs_dim if space == "full" else 5 + max(1, len(nt._build(name, 0).door_cells)))
+        for s in ("easy", "hard"):
+            g = t.eval_goals[s]
+            assert g.shape == (1, t.goal_dim) and g.dtype == np.float32
+        np.testing.assert_array_equal(t.eval_goals["easy"], t.eval_goals["hard"])
+        assert t.episode_length == nt.default_episode_length(name)
+    assert envs.make("navix-empty", episode_length=17).episode_length == 17
+
+
+# ------------------------------------------------------------------ observation and goal maps
+def test_doorkey_reset_hand_checked(tasks):
+    t, tf = tasks["navix-doorkey", "substate"], tasks["navix-doorkey", "full"]
+    s = t.reset(jax.random.PRNGKey(3))
+    assert s.obs.dtype == jnp.float32 and s.obs.shape == (192,)
+    assert float(s.obs.min()) >= 0.0 and float(s.obs.max()) <= 1.0
+    assert _player(s) == ((1, 1), 0, -1)
+    sym = _sym(s.obs, t)
+    assert tuple(sym[1, 1]) == (nt.TAG_PLAYER, 0, 0)              # player, facing east
+    assert tuple(sym[3, 1]) == (nt.TAG_KEY, 4, 0)                 # yellow key
+    assert tuple(sym[3, 3]) == (nt.TAG_DOOR, 4, 2)                # yellow door, locked
+    assert tuple(sym[6, 6]) == (nt.TAG_GOAL, 1, 0)                # green goal
+    assert (sym[1:7, 3, 0] == nt.TAG_WALL).sum() == 5             # the dividing wall, minus the door
+    assert (sym[0, :, 0] == nt.TAG_WALL).all() and (sym[:, 7, 0] == nt.TAG_WALL).all()
+    np.testing.assert_array_equal(np.asarray(t.goal_of(s.obs)), [1, 1, 1, 0, 0, 0])
+    np.testing.assert_array_equal(np.asarray(tf.goal_of(s.obs)), np.asarray(s.obs))
+    np.testing.assert_array_equal(np.asarray(tf.goal_xy(s.obs)), [1, 1])
+    assert t.layout.to_text() == ("########\n#RG#GGG#\n#GG#GGG#\n#GGGGGG#\n"
+                                  "#GG#GGG#\n#GG#GGG#\n#GG#GGG#\n########\n")
+    np.testing.assert_array_equal(t.start_xy, [1, 1])
+    np.testing.assert_array_equal(t.eval_goals["easy"][0], [6, 6, 0, 1, 0, 1])   # on goal, key, door open
+    goal = jnp.asarray(t.eval_goals["easy"][0])
+    assert float(t.distance(s.obs, goal)) == 10.0 and not bool(t.success(s.obs, goal))
+    gf = jnp.asarray(tf.eval_goals["easy"][0])
+    assert float(tf.distance(s.obs, gf)) == 10.0 and not bool(tf.success(s.obs, gf))
+    np.testing.assert_array_equal(np.asarray(t.xy_to_goal(jnp.asarray([2.0, 5.0]))), [2, 5, 1, 0, 0, 0])
+
+
+def test_keycorridor_reset_hand_checked(tasks):
+    t = tasks["navix-keycorridor-s3r2", "substate"]
+    s = t.reset(jax.random.PRNGKey(0))
+    assert _player(s) == ((1, 3), 3, -1)                          # in the corridor, facing north
+    sym = _sym(s.obs, t)
+    chars = {1: ".", 2: "#", 4: "D", 5: "K", 6: "B", 8: "G", 10: "P"}
+    assert "".join(chars[c] for c in sym[..., 0].ravel()) == (
+        "#######" "#.DPDB#" "#D#.###" "#KD.D.#" "#######")
+    assert tuple(sym[1, 4]) == (nt.TAG_DOOR, 2, 2)                # the ball room's door: locked
+    assert sym[1, 2, 2] == 1 and sym[3, 2, 2] == 1                # other doors: closed
+    assert nt._build("navix-keycorridor-s3r2", 0).door_cells == ((1, 2), (1, 4), (2, 1), (3, 2), (3, 4))
+    np.testing.assert_array_equal(np.asarray(t.goal_of(s.obs)), [1, 3, 1, 0, 0, 0, 0, 0, 0, 0])
+    # eval goal: ball held in the ball room's doorway, doors opened on the scripted way
+    np.testing.assert_array_equal(t.eval_goals["easy"][0], [1, 4, 0, 0, 1, 1, 1, 1, 0, 0])
+
+
+@pytest.mark.parametrize("name", nt.MAIN_TASKS)
+def test_reset_matches_navix_state(tasks, name):
+    t = tasks[name, "substate"]
+    s = t.reset(jax.random.PRNGKey(1))
+    (r, c), d, pocket = _player(s)
+    g = np.asarray(t.goal_of(s.obs))
+    np.testing.assert_array_equal(g[:2], [r, c])
+    np.testing.assert_array_equal(g[2:5], [1, 0, 0])              # nothing held
+    assert (g[5:] == 0).all()                                     # every door closed (or no door)
+    np.testing.assert_array_equal(t.start_xy, [r, c])
+    assert t.layout.start == (r, c)
+    sym = _sym(s.obs, t)
+    assert tuple(sym[r, c]) == (nt.TAG_PLAYER, 0, d)
+    lay = t.layout
+    walls = np.array([[ch == "#" for ch in row] for row in lay.grid])
+    np.testing.assert_array_equal(walls, sym[..., 0] == nt.TAG_WALL)
+
+
+# ------------------------------------------------------------------ scripted solutions
+@pytest.mark.parametrize("name,actions", [
+    ("navix-empty", EMPTY_SOLUTION),
+    ("navix-doorkey", DOORKEY_SOLUTION),
+    ("navix-keycorridor-s3r2", KC32_SOLUTION),
+    ("navix-fourrooms", None),                                    # the module's own script
+    ("navix-keycorridor-s3r3", None),
+])
+def test_scripted_solution_reaches_eval_goal(tasks, name, actions):
+    if actions is None:
+        actions = nt.solution(name)
+    obs, term, _ = nt.replay(name, actions)
+    for space in ("substate", "full"):
+        t = tasks[name, space]
+        goal = jnp.asarray(t.eval_goals["easy"][0])
+        succ = np.asarray(_vsuccess(t)(jnp.asarray(obs), goal))
+        assert succ[-1] and not succ[:-1].any(), (space, succ)
+        dist = np.asarray(jax.jit(jax.vmap(t.distance, (0, None)))(jnp.asarray(obs), goal))
+        if not name.startswith("navix-keycorridor"):
+            assert dist[-1] == 0
+    assert not term.any()
+
+
+def test_locked_door_needs_key_and_drop_works(tasks):
+    t = tasks["navix-doorkey", "substate"]
+    # unlock attempt without the key, from (3, 2) facing east: the door stays locked and blocks
+    obs, _, _ = nt.replay("navix-doorkey", [R, F, L, F, R, F, L, TOGGLE, F])
+    assert _sym(obs[-1], t)[3, 3, 2] == 2
+    np.testing.assert_array_equal(np.asarray(t.goal_of(jnp.asarray(obs[-1])))[:2], [3, 2])
+    # pick the key up, drop it on (2, 2), pick it up again
+    obs, _, _ = nt.replay("navix-doorkey", [R, F, PICK, L, DROP, PICK])
+    carried = np.asarray(jax.jit(jax.vmap(t.goal_of))(jnp.asarray(obs[2:])))[:, 2:5].tolist()
+    assert carried == [[0, 1, 0], [0, 1, 0], [1, 0, 0], [0, 1, 0]]
+    assert _sym(obs[4], t)[2, 2, 0] == nt.TAG_KEY
+    # KeyCorridor: the ball room's door does not open without the key, nor can it be walked through
+    tk = tasks["navix-keycorridor-s3r2", "substate"]
+    obs, _, _ = nt.replay("navix-keycorridor-s3r2", [R, TOGGLE, F, F])
+    np.testing.assert_array_equal(np.asarray(tk.goal_of(jnp.asarray(obs[-1]))), [1, 3, 1, 0, 0, 0, 0, 0, 0, 0])
+    # the ball cannot be picked up with the key in hand
+    obs, _, _ = nt.replay("navix-keycorridor-s3r2", KC32_SOLUTION[:17] + [PICK])
+    np.testing.assert_array_equal(np.asarray(tk.goal_of(jnp.asarray(obs[-1])))[2:5], [0, 1, 0])
+
+
+# ------------------------------------------------------------------ no termination
+@pytest.mark.parametrize("name,actions", [("navix-doorkey", DOORKEY_SOLUTION),
+                                          ("navix-keycorridor-s3r2", KC32_SOLUTION)])
+def test_reaching_the_goal_does_not_end_or_reset(tasks, name, actions):
+    extra = [DONE] * 5 + [L, L, F, F, F]                         # linger, then turn north and walk
+    obs, term, steps = nt.replay(name, actions + extra)
+    assert not term.any()
+    np.testing.assert_array_equal(steps, np.arange(1, len(obs) + 1))   # Navix's counter never reset
+    t = tasks[name, "substate"]
+    goal = jnp.asarray(t.eval_goals["easy"][0])
+    succ = np.asarray(_vsuccess(t)(jnp.asarray(obs), goal))
+    n = len(actions)
+    assert succ[n - 1:n + 5].all()                                # stays solved while lingering
+    last = np.asarray(t.goal_of(jnp.asarray(obs[-1])))
+    start = np.asarray(t.goal_of(t.reset(jax.random.PRNGKey(0)).obs))
+    assert not np.array_equal(last[:2], start[:2])                # not sent back to the start
+    if name == "navix-doorkey":
+        np.testing.assert_array_equal(last[:2], [3, 6])           # walked north from the goal
+        assert not succ[-1]
+    else:                                                         # the dropped key blocks the way back
+        np.testing.assert_array_equal(last[:2], [1, 4])
+        assert succ[-1] and last[4] == 1                          # still holding the ball
+
+
+# ------------------------------------------------------------------ jit and vmap
+def test_jit_vmap_and_trainer_style_rollout(tasks):
+    t = tasks["navix-keycorridor-s3r2", "substate"]
+    n = 3
+    reset = jax.jit(jax.vmap(t.reset))
+    s = reset(jax.random.split(jax.random.PRNGKey(0), n))
+    assert s.obs.shape == (n, t.obs_dim)
+    seq = jnp.asarray(KC32_SOLUTION, jnp.int32)
+    acts = jnp.stack([seq, jnp.full_like(seq, DONE), seq])       # env 1 idles
+
+    def rollout(s, acts):
+        """Like the trainer: vmapped step, then a masked reset of 'done' envs."""
+        def body(s, a_t):
+            a, t_idx = a_t
+            nxt, term = jax.vmap(t.step)(s, a)
+            done = term | (t_idx == 10) & (jnp.arange(n) == 2)  # env 2 is reset once mid-way
+            fresh = jax.vmap(t.reset)(jax.random.split(jax.random.PRNGKey(1), n))
+            s2 = jax.tree.map(lambda x, y: jnp.where(done.reshape((-1,) + (1,) * (x.ndim - 1)), x, y), fresh, nxt)
+            return s2, (jax.vmap(t.goal_of)(s2.obs), term)
+        return jax.lax.scan(body, s, (acts.T, jnp.arange(acts.shape[1])))
+
+    s_end, (goals, term) = jax.jit(rollout)(s, acts)
+    assert not bool(term.any())
+    goal = jnp.asarray(t.eval_goals["easy"][0])
+    succ = jax.vmap(t.success, (0, None))(s_end.obs, goal)
+    assert succ.tolist() == [True, False, False]
+    np.testing.assert_array_equal(np.asarray(goals[-1, 1, :2]), [1, 3])         # idle env stayed put
+    ref, _, _ = nt.replay("navix-keycorridor-s3r2", KC32_SOLUTION)
+    np.testing.assert_array_equal(np.asarray(s_end.obs[0]), ref[-1])          # jit+vmap == replay
+    # single-env jit of step and of the goal functions
+    s1, term1 = jax.jit(t.step)(t.reset(jax.random.PRNGKey(0)), jnp.int32(R))
+    assert not bool(term1) and _player(s1)[1] == 0
+    assert jax.jit(jax.vmap(t.distance, (0, None)))(s_end.obs, goal).shape == (n,)
