@@ -202,12 +202,20 @@ def envs():
 
     for name, (desc, spaces) in TASKS.items():
         if name.endswith("-custom"):
-            click.echo(f"{name:22s} goals: {', '.join(spaces):15s} {desc}")
-            continue
-        t = make(name, spaces[0])
-        sets = ", ".join(f"{k} ({len(v)} goals)" for k, v in t.eval_goals.items())
-        click.echo(f"{name:22s} goals: {', '.join(spaces):15s} eval: {sets}; "
-                   f"episode {t.episode_length} steps; {desc}")
+            click.echo(f"{name:24s} goals: {', '.join(spaces):15s} {desc}")
+        elif name.startswith("navix-"):
+            # Building a Navix task compiles its layout: list it from its spec instead.
+            from ucgr.envs import navix_tasks
+
+            click.echo(f"{name:24s} goals: {', '.join(spaces):15s} eval: easy = hard (the same 1 goal: a state "
+                       f"that solves the task); episode {navix_tasks.default_episode_length(name)} steps; {desc}")
+        else:
+            t = make(name, spaces[0])
+            sets = ", ".join(f"{k} ({len(v)} goals)" for k, v in t.eval_goals.items())
+            click.echo(f"{name:24s} goals: {', '.join(spaces):15s} eval: {sets}; "
+                       f"episode {t.episode_length} steps; {desc}")
+    click.echo("other Navix sizes: " + ", ".join(n for n in __import__("ucgr.envs.navix_tasks", fromlist=["names"]).names()
+                                                 if n not in TASKS))
 
 
 @cli.command()

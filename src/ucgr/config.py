@@ -62,7 +62,8 @@ class Config:
     alpha_lr: float = _s(3e-4, "entropy-temperature learning rate", lo=0.0, lo_open=True)
     gamma: float = _s(0.99, "discount of the future-goal distribution", lo=0.0, hi=1.0, lo_open=True)
     logsumexp_coef: float = _s(0.1, "coefficient of the squared-logsumexp regulariser", lo=0.0)
-    target_entropy: Optional[float] = _s(None, "entropy target (default: -action_dim)")
+    target_entropy: Optional[float] = _s(None, "entropy target (default: -action_dim; discrete: 0.5 log(actions))")
+    alpha_init: Optional[float] = _s(None, "initial entropy temperature (default: 1.0; discrete: 0.05)", lo=0.0, lo_open=True)
     # --- goal strategies --------------------------------------------------------------------
     ucgr_candidates: str = _s("batch", "ucgr: score the last critic batch's positives, or a fresh buffer sample", choices=UCGR_CANDIDATES)
     ucgr_subset: int = _s(16, "ucgr: candidates each starting environment takes the argmin over", lo=1)

@@ -40,6 +40,9 @@ class Learner:
         self.critic_tx = optax.adam(cfg.critic_lr)
         self.actor_tx = optax.adam(cfg.actor_lr)
         self.alpha_tx = optax.adam(cfg.alpha_lr)
+        # A categorical policy's critic gaps are small next to SAC's usual start alpha = 1, which keeps
+        # it uniform for a long time; discrete tasks start cooler (measured on navix-empty).
+        self.alpha_init = cfg.alpha_init if cfg.alpha_init is not None else (0.05 if task.discrete else 1.0)
         if cfg.target_entropy is not None:
             self.target_entropy = cfg.target_entropy
         elif task.discrete:
@@ -59,7 +62,7 @@ class Learner:
         act = jnp.zeros((1, t.action_dim))
         critic = self.critic_net.init(kc, obs, act, goal)
         actor = self.actor_net.init(ka, obs, goal)
-        log_alpha = jnp.zeros(())
+        log_alpha = jnp.log(jnp.asarray(self.alpha_init, jnp.float32))
         return LearnerState(critic, actor, log_alpha, self.critic_tx.init(critic),
                             self.actor_tx.init(actor), self.alpha_tx.init(log_alpha))
 
