@@ -70,7 +70,12 @@ def _cases(cfg: Config, rounds: int, seeds: Sequence[int], parts: bool):
         cases.append(_Case(f"{cfg.method}/acting", jax.jit(acting), carry, rounds * cfg.steps_per_round))
         cases.append(_Case(f"{cfg.method}/updates", jax.jit(updates), carry, rounds * cfg.updates_per_round))
         eval_steps = 2 * cfg.eval_episodes * tr.task.episode_length
-        cases.append(_Case(f"{cfg.method}/evaluate", jax.jit(lambda c: tr.evaluate(c)[0]), carry, eval_steps))
+        def evaluate(c):
+            c2, m, _ = tr.evaluate(c)
+            # Keep the metrics alive, or XLA drops the whole evaluation rollout as dead code.
+            return c2._replace(stats={**c2.stats, "n": c2.stats["n"] + 0.0 * m["easy/success"]})
+
+        cases.append(_Case(f"{cfg.method}/evaluate", jax.jit(evaluate), carry, eval_steps))
     for n in seeds:
         c = carry if n == 1 else jax.block_until_ready(
             jax.jit(jax.vmap(tr.init))(jax.vmap(jax.random.PRNGKey)(jnp.arange(n, dtype=jnp.uint32))))

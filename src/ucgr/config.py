@@ -69,6 +69,7 @@ class Config:
     ucgr_subset: int = _s(16, "ucgr: candidates each starting environment takes the argmin over", lo=1)
     mega_kde_samples: int = _s(10_000, "mega: achieved goals the KDE is fitted on", lo=2)
     mega_candidates: int = _s(500, "mega: candidate goals per starting environment", lo=1)
+    mega_pool: int = _s(2048, "mega: achieved goals scored at each refit (candidates are drawn from them)", lo=1)
     mega_bandwidth: float = _s(0.1, "mega: KDE bandwidth on standardised goals", lo=0.0, lo_open=True)
     mega_refit_every: int = _s(16, "mega: refit the KDE every this many rounds", lo=1)
     mega_q_cutoff: Optional[float] = _s(None, "mega: drop candidates whose critic value from the start is below this")
@@ -189,9 +190,8 @@ def validate(cfg: Config) -> Config:
     if cfg.devices > 1 and (cfg.num_envs % cfg.devices or cfg.batch_size % cfg.devices):
         raise ConfigError(f"num_envs ({cfg.num_envs}) and batch_size ({cfg.batch_size}) must be divisible by "
                           f"devices ({cfg.devices})")
-    if cfg.mega_candidates > cfg.mega_kde_samples:
-        raise ConfigError(
-            f"mega_candidates ({cfg.mega_candidates}) is larger than mega_kde_samples ({cfg.mega_kde_samples})")
+    if cfg.mega_candidates > cfg.mega_pool:
+        raise ConfigError(f"mega_candidates ({cfg.mega_candidates}) is larger than mega_pool ({cfg.mega_pool})")
     # The task itself (name, goal space, maze file) is checked by the registry, also without compiling.
     from ucgr.envs import check_task
 

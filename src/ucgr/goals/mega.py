@@ -1,7 +1,8 @@
 """mega: MEGA's goal selection (Pitis et al., 2020): command the achieved goal of lowest density.
 
 A Gaussian KDE (bandwidth 0.1 on standardised goals) is fitted on a sample of achieved goals from
-the buffer, and a pool of candidate achieved goals is scored with it; both are refreshed every
+the buffer, and a pool of ``mega_pool`` candidate achieved goals is scored with it (scoring costs
+pool x sample kernel evaluations, which dominates MEGA's overhead); both are refreshed every
 ``mega_refit_every`` rounds, not every step. Each starting environment draws ``mega_candidates``
 from the pool and takes the one of lowest log-density. Optional Q-cutoff, as in MEGA's code:
 candidates whose critic value from the start state is below the threshold are never chosen.
@@ -26,24 +27,24 @@ class Pool(NamedTuple):
 
 
 def make(cfg, task, learner) -> GoalStrategy:
-    n = cfg.mega_kde_samples
+    n, pool = cfg.mega_kde_samples, cfg.mega_pool
     start_obs = task.reset(jax.random.PRNGKey(0)).obs
 
     def fit_and_score(key, buffer, learner_state):
         k_fit, k_pool = jax.random.split(key)
         kde = kde_lib.fit(replay.sample_goals(buffer, k_fit, n), cfg.mega_bandwidth)
-        goals = replay.sample_goals(buffer, k_pool, n)
+        goals = replay.sample_goals(buffer, k_pool, pool)
         scores = kde_lib.log_density(kde, goals)
         if cfg.mega_q_cutoff is not None:
-            q = learner.critic_value(learner_state, jnp.broadcast_to(start_obs, (n, start_obs.shape[0])), goals)
+            q = learner.critic_value(learner_state, jnp.broadcast_to(start_obs, (pool, start_obs.shape[0])), goals)
             scores = jnp.where(q < cfg.mega_q_cutoff, jnp.inf, scores)
         return Pool(goals, scores, kde)
 
     def init(key, start_goals):
-        idx = jnp.arange(n) % start_goals.shape[0]
+        idx = jnp.arange(pool) % start_goals.shape[0]
         d = start_goals.shape[1]
         empty = kde_lib.KDE(jnp.zeros((n, d)), jnp.zeros(d), jnp.ones(d), jnp.asarray(cfg.mega_bandwidth, jnp.float32))
-        return Pool(start_goals[idx], jnp.zeros(n), empty)
+        return Pool(start_goals[idx], jnp.zeros(pool), empty)
 
     def refresh(state, ctx, key, round_index):
         # round_index is not batched over seeds, so this stays a real branch under vmap.
