@@ -2,6 +2,17 @@ import os
 
 # Tests run on the CPU, in float32, deterministically; keep XLA from grabbing every core's threads twice.
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
+# One fresh compilation cache per test session (ucgr.cache): tests that compile the same tiny
+# program again, in this process or in a `ucgr train` subprocess, load it instead. Fresh each
+# session, so a run still starts from nothing.
+if "UCGR_CACHE_DIR" not in os.environ and "JAX_COMPILATION_CACHE_DIR" not in os.environ:
+    import tempfile
+
+    os.environ["UCGR_CACHE_DIR"] = tempfile.mkdtemp(prefix="ucgr-test-xla-")
+
+from ucgr.cache import enable_compilation_cache  # noqa: E402
+
+enable_compilation_cache()
 
 import pytest  # noqa: E402
 

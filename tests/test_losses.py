@@ -71,3 +71,21 @@ def test_tanh_gaussian_log_prob_matches_density():
     dens_u = math.exp(-0.5 * ((u - 0.3) / std) ** 2) / (std * math.sqrt(2 * math.pi))
     expected = math.log(dens_u / (1 - math.tanh(u) ** 2))
     assert float(logp[0]) == pytest.approx(expected, rel=1e-4)
+
+
+def test_all_actions_encoder_matches_one_hot_calls():
+    """phi(s, .) of every action at once (the discrete actor's exact expectation) equals A calls
+    of phi(s, one_hot(a)): the split first layer is the Dense layer on [s, a]."""
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    from ucgr.crl.networks import Critic
+
+    net = Critic((16, 16), 8, obs_dim=5, action_dim=3)
+    obs = jax.random.normal(jax.random.PRNGKey(1), (4, 5))
+    params = net.init(jax.random.PRNGKey(0), obs, jnp.zeros((4, 3)), jnp.zeros((4, 2)))
+    every = net.apply(params, obs, method=Critic.encode_sa_all)
+    for a in range(3):
+        one = net.apply(params, obs, jax.nn.one_hot(jnp.full((4,), a), 3), method=Critic.encode_sa)
+        np.testing.assert_allclose(np.asarray(every[:, a]), np.asarray(one), rtol=1e-5, atol=1e-6)

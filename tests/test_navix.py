@@ -241,3 +241,22 @@ def test_jit_vmap_and_trainer_style_rollout(tasks):
     s1, term1 = jax.jit(t.step)(t.reset(jax.random.PRNGKey(0)), jnp.int32(R))
     assert not bool(term1) and _player(s1)[1] == 0
     assert jax.jit(jax.vmap(t.distance, (0, None)))(s_end.obs, goal).shape == (n,)
+
+
+def test_onehot_features_of_the_empty_start(tasks):
+    """The networks' one-hot view: 21 units a cell, exactly one per channel; the start cell (1, 1)
+    holds the player (tag 10) facing east (state 0); (0, 0) is a grey wall (tag 2, colour 5)."""
+    task = tasks["navix-empty", "substate"]
+    obs = task.reset(jax.random.PRNGKey(0)).obs
+    f = np.asarray(task.obs_features(obs)).reshape(8, 8, 21)
+    assert f.shape == (8, 8, 21) and np.all(f.sum(-1) == 3)
+    tag, colour, state = f[..., :11], f[..., 11:17], f[..., 17:]
+    assert tag[1, 1, 10] == 1 and state[1, 1, 0] == 1
+    assert tag[0, 0, 2] == 1 and colour[0, 0, 5] == 1
+    assert tag[3, 3, 1] == 1                                   # floor
+    after = task.step(task.step(task.reset(jax.random.PRNGKey(0)), jnp.asarray(R))[0], jnp.asarray(R))[0]
+    assert np.asarray(task.obs_features(after.obs)).reshape(8, 8, 21)[1, 1, 17 + 2] == 1   # facing west
+    assert tasks["navix-empty", "full"].goal_features is not None
+    assert task.goal_features is None                          # substate goals go in as they are
+    scaled = envs.make("navix-empty", "substate", navix_obs="scaled")
+    assert scaled.obs_features is None

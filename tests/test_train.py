@@ -50,7 +50,7 @@ def test_metrics_of_scripted_policies_in_the_maze():
     start = jnp.asarray(task.start_xy)[None]
     far = jnp.asarray(task.eval_goals["hard"][:1])
     goals = jnp.concatenate([start, far])
-    still = lambda obs, g: jnp.zeros((obs.shape[0], 2))
+    still = lambda obs, g, k: jnp.zeros((obs.shape[0], 2))
     succ, dist, _ = rollout(task, still, goals, jax.random.PRNGKey(0))
     assert succ.shape == (T, 2)
     m0 = episode_metrics(succ[:, :1], dist[:, :1])

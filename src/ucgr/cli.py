@@ -112,8 +112,14 @@ def resume_config(ctx, kwargs, config_file, run_dir, allow_change):
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 110})
-def cli():
+@click.pass_context
+def cli(ctx):
     """ucgr: unsupervised goal-conditioned RL with contrastive critics (UCGR, CRL, MEGA)."""
+    # Reuse compiled programs across runs (see ucgr.cache); the benchmark measures real compiles.
+    if ctx.invoked_subcommand not in (None, "bench", "envs"):
+        from ucgr.cache import enable_compilation_cache
+
+        enable_compilation_cache()
 
 
 @cli.command()

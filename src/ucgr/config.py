@@ -18,6 +18,7 @@ GOAL_SPACES = ("substate", "full")
 ENERGIES = ("l2", "dot")
 EVAL_SETS = ("easy", "hard")
 UCGR_CANDIDATES = ("batch", "buffer")
+NAVIX_OBS = ("onehot", "scaled")
 
 
 class ConfigError(ValueError):
@@ -38,6 +39,8 @@ class Config:
     maze: Optional[str] = _s(None, "text file with your own maze layout (pointmaze-custom)")
     success_radius: float = _s(0.25, "point maze: success if x-y within this many cells", lo=0.0, lo_open=True)
     episode_length: int = _s(0, "time limit per episode in steps (0: the task's default)", lo=0)
+    navix_obs: str = _s("onehot", "Navix: how the networks see the symbolic grid: each cell's entity, colour and "
+                        "state one-hot, or each channel scaled to [0, 1]", choices=NAVIX_OBS)
     # --- run --------------------------------------------------------------------------------
     method: str = _s("ucgr", "goal-selection strategy", choices=METHODS)
     steps: int = _s(1_000_000, "total environment steps (all parallel envs together)", lo=1)
@@ -49,6 +52,8 @@ class Config:
     buffer_size: int = _s(1_000_000, "replay capacity in transitions (first in, first out)", lo=1)
     num_evals: int = _s(20, "evaluations during training (evenly spaced)", lo=1)
     eval_episodes: int = _s(128, "evaluation episodes per evaluation set", lo=1)
+    eval_policy: str = _s("greedy", "evaluation actions: the policy's mode (tanh of the mean; the most likely action) "
+                          "or samples from it", choices=("greedy", "sample"))
     desired: str = _s("easy", "crl: the evaluation set it trains on", choices=EVAL_SETS)
     # --- contrastive RL ---------------------------------------------------------------------
     batch_size: int = _s(256, "critic/actor batch size (K)", lo=2)

@@ -22,19 +22,20 @@ def episode_metrics(success, distance):
 
 
 def rollout(task, policy, goals, key):
-    """Run one full episode (task.episode_length steps) per goal; policy(obs, goals) -> actions.
+    """Run one full episode (task.episode_length steps) per goal; policy(obs, goals, key) -> actions.
 
     Returns per-step arrays (T, N): success, x-y distance, and full-state distance (or x-y again).
     Episodes never end early: goal maintenance counts the whole episode.
     """
-    env = jax.vmap(task.reset)(jax.random.split(key, goals.shape[0]))
+    k_reset, k_act = jax.random.split(key)
+    env = jax.vmap(task.reset)(jax.random.split(k_reset, goals.shape[0]))
 
-    def step(env, _):
-        env, _ = jax.vmap(task.step)(env, policy(env.obs, goals))
+    def step(env, k):
+        env, _ = jax.vmap(task.step)(env, policy(env.obs, goals, k))
         succ = jax.vmap(task.success)(env.obs, goals)
         dist = jax.vmap(task.distance)(env.obs, goals)
         full = jax.vmap(task.full_distance)(env.obs, goals) if task.full_distance is not None else dist
         return env, (succ, dist, full)
 
-    _, out = jax.lax.scan(step, env, None, length=task.episode_length)
+    _, out = jax.lax.scan(step, env, jax.random.split(k_act, task.episode_length))
     return out

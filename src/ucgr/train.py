@@ -212,14 +212,15 @@ class Trainer:
         return c
 
     def evaluate(self, c: Carry):
-        """Deterministic policy on the easy and hard sets; returns (carry, metrics, picture)."""
+        """The policy (greedy by default) on the easy and hard sets; returns (carry, metrics, picture)."""
         cfg, task = self.cfg, self.task
         key, k_eval, k_pic = jax.random.split(c.key, 3)
         n = cfg.eval_episodes
         sets = ("easy", "hard")
         goals = jnp.concatenate([
             jnp.asarray(task.eval_goals[s], jnp.float32)[np.arange(n) % len(task.eval_goals[s])] for s in sets])
-        policy = lambda obs, g: self.learner.act(c.learner.actor, obs, g, None, deterministic=True)
+        greedy = cfg.eval_policy == "greedy"
+        policy = lambda obs, g, k: self.learner.act(c.learner.actor, obs, g, k, deterministic=greedy)
         succ, dist, full = evaluation.rollout(task, policy, goals, k_eval)
         metrics = {}
         for i, s in enumerate(sets):

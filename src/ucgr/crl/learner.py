@@ -34,7 +34,9 @@ class Learner:
         hidden = (cfg.hidden,) * cfg.layers
         self.cfg, self.task = cfg, task
         self.discrete = task.discrete
-        self.critic_net = Critic(hidden, cfg.repr_dim, cfg.layer_norm)
+        # obs_dim here is what the networks see (a task may code its observation, e.g. one-hot)
+        net_obs_dim = self._obs_in(jnp.zeros((1, task.obs_dim))).shape[-1]
+        self.critic_net = Critic(hidden, cfg.repr_dim, net_obs_dim, task.action_dim, cfg.layer_norm)
         self.actor_net = (CategoricalActor(hidden, task.action_dim) if task.discrete
                           else GaussianActor(hidden, task.action_dim))
         self.critic_tx = optax.adam(cfg.critic_lr)
@@ -51,14 +53,20 @@ class Learner:
         else:
             self.target_entropy = -float(task.action_dim)
 
+    def _obs_in(self, obs):
+        return obs if self.task.obs_features is None else self.task.obs_features(obs)
+
+    def _goal_in(self, goal):
+        return goal if self.task.goal_features is None else self.task.goal_features(goal)
+
     def _action_in(self, action):
         return jax.nn.one_hot(action, self.task.action_dim) if self.discrete else action
 
     def init(self, key) -> LearnerState:
         kc, ka = jax.random.split(key)
         t = self.task
-        obs = jnp.zeros((1, t.obs_dim))
-        goal = jnp.zeros((1, t.goal_dim))
+        obs = self._obs_in(jnp.zeros((1, t.obs_dim)))
+        goal = self._goal_in(jnp.zeros((1, t.goal_dim)))
         act = jnp.zeros((1, t.action_dim))
         critic = self.critic_net.init(kc, obs, act, goal)
         actor = self.actor_net.init(ka, obs, goal)
@@ -68,13 +76,17 @@ class Learner:
 
     # --- critic -----------------------------------------------------------------------------
     def encode_sa(self, critic, obs, action):
-        return self.critic_net.apply(critic, obs, self._action_in(action), method=Critic.encode_sa)
+        return self.encode_sa_raw(critic, obs, self._action_in(action))
 
     def encode_sa_raw(self, critic, obs, action_in):
-        return self.critic_net.apply(critic, obs, action_in, method=Critic.encode_sa)
+        return self.critic_net.apply(critic, self._obs_in(obs), action_in, method=Critic.encode_sa)
 
     def encode_g(self, critic, goal):
-        return self.critic_net.apply(critic, goal, method=Critic.encode_g)
+        return self.critic_net.apply(critic, self._goal_in(goal), method=Critic.encode_g)
+
+    def policy_out(self, actor, obs, goal):
+        """The actor network's output: logits (discrete) or (mean, log_std)."""
+        return self.actor_net.apply(actor, self._obs_in(obs), self._goal_in(goal))
 
     def critic_loss(self, critic, batch: Batch):
         sa = self.encode_sa(critic, batch.obs, batch.action)
@@ -89,15 +101,12 @@ class Learner:
         alpha = jnp.exp(log_alpha)
         g_repr = self.encode_g(critic, batch.goal)
         if self.discrete:
-            logits_pi = self.actor_net.apply(actor, batch.obs, batch.goal)
-            k, a = batch.obs.shape[0], self.task.action_dim
-            eye = jnp.broadcast_to(jnp.eye(a), (k, a, a)).reshape(k * a, a)
-            obs_rep = jnp.repeat(batch.obs, a, axis=0)
-            sa_all = self.encode_sa_raw(critic, obs_rep, eye)
-            q_all = paired_energy(sa_all, jnp.repeat(g_repr, a, axis=0), self.cfg.energy).reshape(k, a)
+            logits_pi = self.policy_out(actor, batch.obs, batch.goal)
+            sa_all = self.critic_net.apply(critic, self._obs_in(batch.obs), method=Critic.encode_sa_all)
+            q_all = paired_energy(sa_all, g_repr[:, None, :], self.cfg.energy)   # (K, A)
             loss, entropy = losses.discrete_actor_loss(q_all, logits_pi, alpha)
         else:
-            mean, log_std = self.actor_net.apply(actor, batch.obs, batch.goal)
+            mean, log_std = self.policy_out(actor, batch.obs, batch.goal)
             action, logp = gaussian_sample(mean, log_std, key)
             q = paired_energy(self.encode_sa_raw(critic, batch.obs, action), g_repr, self.cfg.energy)
             loss = losses.continuous_actor_loss(q, logp, alpha)
@@ -130,7 +139,7 @@ class Learner:
 
     # --- acting -----------------------------------------------------------------------------
     def act(self, actor, obs, goal, key, deterministic: bool = False):
-        out = self.actor_net.apply(actor, obs, goal)
+        out = self.policy_out(actor, obs, goal)
         if self.discrete:
             return jnp.argmax(out, -1) if deterministic else jax.random.categorical(key, out)
         mean, log_std = out

@@ -24,22 +24,72 @@ class MLP(nn.Module):
         return nn.Dense(self.out, kernel_init=nn.initializers.lecun_uniform())(x)
 
 
+def _part_init(fan_in_part: int, fan_in_total: int):
+    """LeCun-uniform for one block of a layer's input, scaled as if the whole input went through one
+    Dense layer (variance 1 / fan_in_total): splitting the layer leaves its initial scale alone."""
+    return nn.initializers.variance_scaling(fan_in_part / fan_in_total, "fan_in", "uniform")
+
+
+class SAEncoder(nn.Module):
+    """phi(s, a): an MLP on [s, a] whose first layer is written W_s s + W_a a + b.
+
+    The same function as a Dense layer on the concatenation, but the state part is computed once
+    and shared by every action: a discrete actor's exact expectation needs phi(s, a) for all A
+    actions, and the first layer (wide for grid observations) then costs one pass, not A."""
+    hidden: Sequence[int]
+    out: int
+    obs_dim: int
+    action_dim: int
+    layer_norm: bool = False
+
+    def setup(self):
+        n = self.obs_dim + self.action_dim
+        self.state_in = nn.Dense(self.hidden[0], kernel_init=_part_init(self.obs_dim, n))
+        self.action_in = nn.Dense(self.hidden[0], use_bias=False, kernel_init=_part_init(self.action_dim, n))
+        self.layers = [nn.Dense(h, kernel_init=nn.initializers.lecun_uniform()) for h in self.hidden[1:]]
+        self.norms = [nn.LayerNorm() for _ in self.hidden] if self.layer_norm else []
+        self.head = nn.Dense(self.out, kernel_init=nn.initializers.lecun_uniform())
+
+    def _tail(self, h):
+        for i in range(len(self.hidden)):
+            if i > 0:
+                h = self.layers[i - 1](h)
+            if self.layer_norm:
+                h = self.norms[i](h)
+            h = nn.swish(h)
+        return self.head(h)
+
+    def __call__(self, obs, action):
+        return self._tail(self.state_in(obs) + self.action_in(action))
+
+    def all_actions(self, obs):
+        """phi(s, a) for every one-hot action: (K, obs_dim) -> (K, A, out)."""
+        ha = self.action_in(jnp.eye(self.action_dim, dtype=obs.dtype))
+        return self._tail(self.state_in(obs)[:, None, :] + ha[None, :, :])
+
+
 class Critic(nn.Module):
     """Two encoders; the critic is energy(phi(s, a), psi(g)). Kept in one module so one
     parameter tree and one optimiser serve both, as in the CRL papers."""
     hidden: Sequence[int]
     repr_dim: int
+    obs_dim: int
+    action_dim: int
     layer_norm: bool = False
 
     def setup(self):
-        self.phi = MLP(self.hidden, self.repr_dim, self.layer_norm)
+        self.phi = SAEncoder(self.hidden, self.repr_dim, self.obs_dim, self.action_dim, self.layer_norm)
         self.psi = MLP(self.hidden, self.repr_dim, self.layer_norm)
 
     def __call__(self, obs, action, goal):
         return self.encode_sa(obs, action), self.encode_g(goal)
 
     def encode_sa(self, obs, action):
-        return self.phi(jnp.concatenate([obs, action], -1))
+        return self.phi(obs, action)
+
+    def encode_sa_all(self, obs):
+        """phi(s, a) of every one-hot action: (K, obs_dim) -> (K, A, repr_dim)."""
+        return self.phi.all_actions(obs)
 
     def encode_g(self, goal):
         return self.psi(goal)

@@ -49,7 +49,7 @@ def check_task(cfg) -> None:
 
 
 def make(name: str, goal: str = "substate", *, maze: str | None = None, success_radius: float = 0.25,
-         episode_length: int = 0) -> Task:
+         episode_length: int = 0, navix_obs: str = "onehot") -> Task:
     """Build a task by name. ``episode_length=0`` keeps the task's own default."""
     from ucgr.config import Config
 
@@ -65,13 +65,13 @@ def make(name: str, goal: str = "substate", *, maze: str | None = None, success_
     if family == "navix":
         from ucgr.envs.navix_tasks import make_navix
 
-        return make_navix(name, goal=goal, episode_length=episode_length or None)
+        return make_navix(name, goal=goal, episode_length=episode_length or None, obs_coding=navix_obs)
     raise ConfigError(f"unknown task '{name}'")
 
 
 def from_config(cfg) -> Task:
     return make(cfg.env, cfg.goal, maze=cfg.maze, success_radius=cfg.success_radius,
-                episode_length=cfg.episode_length)
+                episode_length=cfg.episode_length, navix_obs=cfg.navix_obs)
 
 
 __all__ = ["Task", "TASKS", "make", "from_config", "check_task"]

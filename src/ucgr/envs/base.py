@@ -47,4 +47,8 @@ class Task:
     # a goal that a random start state maps to, with this goal space's own extra dims:
     # used to build picture grids (e.g. zero velocity for point-mass full goals)
     xy_to_goal: Optional[Callable[[jax.Array], jax.Array]] = None
+    # optional: what the networks see. obs -> features (and goal -> features), e.g. the one-hot
+    # coding of a symbolic grid; None feeds the observation (goal) as it is
+    obs_features: Optional[Callable[[jax.Array], jax.Array]] = None
+    goal_features: Optional[Callable[[jax.Array], jax.Array]] = None
     notes: str = ""

@@ -609,13 +609,27 @@ def _decoder(b: _Built):
     return decode
 
 
+def onehot_features(obs, H: int, W: int):
+    """The networks' view of a symbolic grid (``navix_obs="onehot"``): per cell, one-hot entity tag
+    (0-10), colour (0-5) and state (0-3), flattened. A direction or a door state is then its own
+    input unit instead of a fraction in one channel, which an MLP otherwise has to decode per cell."""
+    g = jnp.round(jnp.asarray(obs, jnp.float32).reshape(obs.shape[:-1] + (H * W, 3)) * CHANNEL_MAX)
+    g = g.astype(jnp.int32)
+    parts = [jax.nn.one_hot(g[..., i], int(CHANNEL_MAX[i]) + 1) for i in range(3)]
+    return jnp.concatenate(parts, axis=-1).reshape(obs.shape[:-1] + (-1,))
+
+
 def make_navix(name: str, goal: str = "substate", *, layout_seed: int = 0,
-               episode_length: Optional[int] = None) -> Task:
+               episode_length: Optional[int] = None, obs_coding: str = "onehot") -> Task:
     """Build the Navix task ``name`` (see :func:`names`) in goal space ``goal``.
 
     ``layout_seed`` picks the one fixed layout (``PRNGKey(layout_seed)`` for Navix's reset);
-    ``episode_length`` defaults to MiniGrid's value for the task (module docstring).
+    ``episode_length`` defaults to MiniGrid's value for the task (module docstring);
+    ``obs_coding`` is what the networks see of the grid: ``"onehot"`` (:func:`onehot_features`) or
+    ``"scaled"`` (the observation itself).
     """
+    if obs_coding not in ("onehot", "scaled"):
+        raise ValueError(f"obs_coding must be 'onehot' or 'scaled', got {obs_coding!r}")
     if goal not in GOAL_SPACES:
         raise ValueError(f"Navix goal space must be one of {GOAL_SPACES}, got {goal!r}")
     _spec(name)
@@ -690,6 +704,10 @@ def make_navix(name: str, goal: str = "substate", *, layout_seed: int = 0,
         solved = np.asarray(b.solved_obs, np.float32)
 
     eval_set = solved[None].astype(np.float32)
+    features = None
+    if obs_coding == "onehot":
+        def features(x):
+            return onehot_features(x, H, W)
     return Task(
         name=name,
         goal_space=goal,
@@ -710,6 +728,8 @@ def make_navix(name: str, goal: str = "substate", *, layout_seed: int = 0,
         cell_size=1.0,
         start_xy=np.asarray(b.start, np.float32),
         xy_to_goal=xy_to_goal,
+        obs_features=features,
+        goal_features=features if goal == "full" else None,
         notes=(f"{navix_id(name)}, one fixed layout (layout_seed={layout_seed}); one evaluation "
                f"goal: easy and hard are the same set; scripted solution {len(b.plan)} actions; "
                f"episodes end at the time limit only"),
