@@ -68,6 +68,8 @@ class Config:
     gamma: float = _s(0.99, "discount of the future-goal distribution", lo=0.0, hi=1.0, lo_open=True)
     logsumexp_coef: float = _s(0.1, "coefficient of the squared-logsumexp regulariser", lo=0.0)
     target_entropy: Optional[float] = _s(None, "entropy target (default: -action_dim; discrete: 0.5 log(actions))")
+    explore_eps: Optional[float] = _s(None, "training actions: probability of a uniformly random action instead of "
+                                      "the policy's (default: 0; discrete: 0.1)", lo=0.0, hi=1.0)
     alpha_init: Optional[float] = _s(None, "initial entropy temperature (default: 1.0; discrete: 0.05)", lo=0.0, lo_open=True)
     # --- goal strategies --------------------------------------------------------------------
     ucgr_candidates: str = _s("batch", "ucgr: score the last critic batch's positives, or a fresh buffer sample", choices=UCGR_CANDIDATES)

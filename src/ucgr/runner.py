@@ -19,7 +19,7 @@ from typing import Sequence
 import jax
 import numpy as np
 
-from ucgr.config import Config, validate
+from ucgr.config import Config, ConfigError, validate
 
 
 @dataclass
@@ -108,6 +108,26 @@ class Interrupted(RuntimeError):
 _POISON_ENV = "UCGR_TEST_POISON_EVAL"
 
 
+def _physical_memory() -> int | None:
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def _check_memory(cfg: Config, carry_shape, n_seeds: int) -> None:
+    """Refuse, before compiling, a run whose training state alone cannot fit in this machine's memory
+    (the replay buffer dominates it: buffer_size x (observation + goal) floats per seed)."""
+    need = sum(int(np.prod(x.shape)) * x.dtype.itemsize for x in jax.tree.leaves(carry_shape))
+    have = _physical_memory()
+    if have and cfg.devices == 1 and need > 0.8 * have:
+        per_seed = need / n_seeds / 2 ** 30
+        raise ConfigError(
+            f"the training state needs {need / 2 ** 30:.1f} GiB ({per_seed:.1f} GiB per seed, mostly the replay "
+            f"buffer of {cfg.buffer_size} transitions) but this machine has {have / 2 ** 30:.1f} GiB; "
+            f"lower --buffer-size or --num-seeds")
+
+
 def run(cfg: Config, seeds: Sequence[int] | None = None, progress: bool = True,
         run_dir: str | os.PathLike | None = None, resume: bool = False) -> RunResult:
     """Train ``seeds`` (default: cfg.seed) of one configuration together, vmapped.
@@ -136,6 +156,7 @@ def run(cfg: Config, seeds: Sequence[int] | None = None, progress: bool = True,
     finite = jax.jit(lambda c: {"parameters": jnp.all(jnp.array([jnp.all(jnp.isfinite(x)) for x in
                                                                  jax.tree.leaves((c.learner.critic, c.learner.actor, c.learner.log_alpha))])),
                                 **{k: jnp.all(jnp.isfinite(v)) for k, v in c.stats.items()}})
+    _check_memory(cfg, jax.eval_shape(init, keys), len(seeds))
     n_chunks, per_chunk = _chunking(trainer.rounds_per_eval)
     steps_per_chunk = per_chunk * cfg.steps_per_round * len(seeds)
     ckdir = out / "checkpoints"

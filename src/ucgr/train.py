@@ -67,6 +67,9 @@ class Trainer:
         self.task = task = envs.from_config(cfg)
         self.learner = Learner(cfg, task)
         self.strategy = goals_base.make(cfg, task, self.learner)
+        # A categorical policy collapses in states it rarely leaves (a corner facing a wall in a
+        # gridworld) and then never tries the way out; a little uniform exploration keeps data there.
+        self.explore_eps = cfg.explore_eps if cfg.explore_eps is not None else (0.1 if task.discrete else 0.0)
         self.cap = replay.capacity_steps(cfg.buffer_size, cfg.num_envs, cfg.unroll_length)
         self.rounds_per_eval = cfg.rounds_per_eval
         self.total_rounds = self.rounds_per_eval * cfg.num_evals
@@ -123,11 +126,17 @@ class Trainer:
 
         def step(s, k):
             env, t, ep_id, goal, visited, cmd = s
-            k_act, k_reset = jax.random.split(k)
+            k_act, k_reset, k_eps, k_rand = jax.random.split(k, 4)
             if random_policy:
                 action = self.learner.random_action(k_act, E)
             else:
                 action = self.learner.act(c.learner.actor, env.obs, goal, k_act)
+                if self.explore_eps > 0:
+                    # epsilon-uniform behaviour (see Config.explore_eps): a state where the policy has
+                    # collapsed still sees every action now and then, so the critic can correct it
+                    rand = self.learner.random_action(k_rand, E)
+                    take = jax.random.uniform(k_eps, (E,)) < self.explore_eps
+                    action = jnp.where(take.reshape((-1,) + (1,) * (action.ndim - 1)), rand, action)
             nxt, terminated = v_step(env, action)
             next_goal = v_goal_of(nxt.obs)
             t1 = t + 1
