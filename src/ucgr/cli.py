@@ -234,19 +234,127 @@ def curriculum(run_dir, fps, out):
 
 
 @cli.command()
-@click.argument("run_dir", type=click.Path(exists=True, file_okay=False))
-def plot(run_dir):
-    """Draw a run's training curves (success, maintenance, distance) to RUN_DIR/curves.png."""
-    from ucgr.plots import training_curves
+@click.argument("dirs", nargs=-1, required=True, type=click.Path(file_okay=False))
+@click.option("--metric", "metrics", type=click.Choice(["success", "maintenance", "distance", "all"]), multiple=True,
+              help="metric on the y axis (repeatable; default: success; all: the three)")
+@click.option("--eval-set", type=click.Choice(["easy", "hard"]), default=None,
+              help="only the panels of this evaluation set (default: both)")
+@click.option("--out", type=click.Path(file_okay=False), default=None,
+              help="folder for the figures and the table (default: DIR/figures for one DIR, else ./figures)")
+@click.option("--title", type=str, default="", help="figure title prefix")
+def plot(dirs, metrics, eval_set, out, title):
+    """Figures of runs or sweeps: one panel per task, goal space and evaluation set; mean ± 1 std over seeds.
 
-    p = Path(run_dir) / "metrics.jsonl"
-    if not p.is_file():
-        raise ConfigError(f"no metrics.jsonl in {run_dir}")
-    rows = [json.loads(line) for line in p.read_text().splitlines() if line.strip()]
-    if not rows:
-        raise ConfigError(f"{p} holds no rows yet")
-    training_curves(rows, Path(run_dir) / "curves.png", title=Path(run_dir).name)
-    click.echo(f"wrote {Path(run_dir) / 'curves.png'}")
+    Each DIR is a run directory (``ucgr train``) or a folder of them (``ucgr sweep``). Writes
+    OUT/<metric>.png and .pdf and OUT/final.md and .csv (each cell's final metrics, mean ± std over
+    seeds). A single run directory also gets its three training curves in DIR/curves.png, as before.
+    """
+    from ucgr.plots import find_runs, report, training_curves
+
+    for d in dirs:
+        if not Path(d).is_dir():
+            raise ConfigError(f"no such directory: {d}")
+    runs = find_runs(dirs)
+    if not runs:
+        raise ConfigError(f"no run with metrics rows in {', '.join(dirs)} (looked for metrics.jsonl)")
+    if len(dirs) == 1 and (Path(dirs[0]) / "metrics.jsonl").is_file():
+        training_curves(runs[0].rows, Path(dirs[0]) / "curves.png", title=Path(dirs[0]).name)
+        click.echo(f"wrote {Path(dirs[0]) / 'curves.png'}")
+    ms = ["success", "maintenance", "distance"] if "all" in metrics else (list(dict.fromkeys(metrics)) or ["success"])
+    out = Path(out) if out else (Path(dirs[0]) / "figures" if len(dirs) == 1 else Path("figures"))
+    for p in report(dirs, out, ms, eval_set, title):
+        click.echo(f"wrote {p}")
+
+
+def _parse_set(items) -> dict:
+    grid = {}
+    for it in items:
+        key, eq, vals = it.partition("=")
+        key = key.strip().replace("-", "_")
+        if not eq or not key or not vals.strip():
+            raise ConfigError(f"--set takes KEY=V1,V2,...; got '{it}'")
+        if key not in SETTINGS:
+            raise ConfigError(f"--set: unknown setting '{key}'{closest(key, SETTINGS)}")
+        grid[key] = [v.strip() for v in vals.split(",") if v.strip()]
+    return grid
+
+
+def _split(values) -> list[str]:
+    return [x.strip() for v in values for x in v.split(",") if x.strip()]
+
+
+@cli.command()
+@click.option("--suite", type=str, default=None,
+              help="one of the paper's experiments: pointmaze, antmaze-substate, antmaze-full, navix")
+@click.option("--scale", type=click.Choice(["smoke", "cpu", "paper"]), default="cpu", show_default=True,
+              help="budgets of a suite: smoke (a few updates per cell), cpu (hours on 2 cores), paper (GPU)")
+@click.option("--env", "envs_", multiple=True, help="tasks (comma-separated or repeated; with --suite: a subset)")
+@click.option("--method", "methods", multiple=True, help="methods (default: crl, ucgr, mega)")
+@click.option("--goal", "goals", multiple=True, help="goal spaces (default: substate)")
+@click.option("--seeds", type=click.IntRange(min=1), default=None,
+              help="seeds per cell, trained together vmapped (default: the suite's, else 1)")
+@click.option("--set", "sets", multiple=True, metavar="KEY=V1,V2",
+              help="a setting for every cell; several values make one more grid axis (repeatable)")
+@click.option("--config", "config_file", type=str, default=None, help="TOML/YAML/JSON file of shared settings")
+@click.option("--out", type=click.Path(file_okay=False), default=None,
+              help="sweep folder (default: sweeps/<suite>-<scale>, or sweeps/custom)")
+@click.option("--jobs", type=click.IntRange(min=1), default=1, show_default=True,
+              help="cells trained at once, each in its own worker process")
+@click.option("--fast-compile/--no-fast-compile", default=None,
+              help="XLA optimisations off (default: on for the smoke scale only)")
+@click.option("--plot/--no-plot", "do_plot", default=True, show_default=True,
+              help="draw the figures and the table into OUT/figures at the end")
+@click.option("--dry-run", is_flag=True, help="list the cells and exit")
+@click.option("--quiet", is_flag=True, help="no progress bars")
+def sweep(suite, scale, envs_, methods, goals, seeds, sets, config_file, out, jobs, fast_compile, do_plot, dry_run,
+          quiet):
+    """Train a grid of tasks × methods × goal spaces × settings, each cell's seeds vmapped together.
+
+    Each cell lands in OUT/<cell>/ with the files of `ucgr train`. Started again, a sweep skips the
+    cells that finished and resumes an interrupted one from its checkpoint; a failed cell is reported
+    and the others go on (exit code 1 at the end).
+    """
+    from ucgr import sweep as sw
+
+    grid = _parse_set(sets)
+    single = {k: v[0] for k, v in grid.items() if len(v) == 1}
+    grid = {k: v for k, v in grid.items() if len(v) > 1}
+    file_settings = load_config_file(config_file) if config_file else {}
+    for k in file_settings:
+        if k.replace("-", "_") in sw._RESERVED:
+            raise ConfigError(f"config file: '{k}' is set by the sweep itself")
+    overrides = {**{k.replace("-", "_"): v for k, v in file_settings.items()}, **single}
+    envs_, methods, goals = _split(envs_), _split(methods), _split(goals)
+    if suite:
+        cells, sc = sw.suite_cells(suite, scale, tasks=envs_, methods=methods, goals=goals, seeds=seeds,
+                                   overrides=overrides, grid=grid)
+        fast = sc.fast_compile if fast_compile is None else fast_compile
+        out = Path(out or f"sweeps/{suite}-{scale}")
+    else:
+        if not envs_:
+            raise ConfigError("ucgr sweep needs --suite NAME or --env TASK[,TASK...]")
+        cells = sw.expand(envs_, methods or ["crl", "ucgr", "mega"], goals or ["substate"], seeds or 1,
+                          overrides, grid)
+        fast = bool(fast_compile)
+        out = Path(out or "sweeps/custom")
+    if dry_run:
+        for c in cells:
+            click.echo(f"{c.name}  seeds {c.seeds}  steps {c.cfg.steps:,}  compared on {'/'.join(c.eval_sets)}")
+        click.echo(f"{len(cells)} cells")
+        return
+    failed = None
+    try:
+        sw.run_sweep(cells, out, jobs=jobs, fast=fast, progress=not quiet, echo=click.echo)
+    except sw.SweepFailed as e:
+        failed = e
+    done = [out / c.name for c in cells if (out / c.name / sw.DONE).is_file()]
+    if do_plot and done:
+        from ucgr.plots import report
+
+        for p in report(done, out / "figures", ["success", "maintenance", "distance"], title=suite or ""):
+            click.echo(f"wrote {p}")
+    if failed:
+        raise failed
 
 
 def main(argv=None):
@@ -268,6 +376,11 @@ def main(argv=None):
         if isinstance(e, Interrupted):
             click.echo(f"ucgr: {e}", err=True)
             sys.exit(130)
+        from ucgr.sweep import SweepFailed
+
+        if isinstance(e, SweepFailed):
+            click.echo(f"ucgr: error: {e}", err=True)
+            sys.exit(1)
         raise
     except click.exceptions.Exit as e:
         sys.exit(e.exit_code)

@@ -93,3 +93,234 @@ def training_curves(rows: list[dict], path: Path, title: str = ""):
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
+
+
+# ------------------------------------------------------------------------------------------------
+# The paper's figures: one panel per task (and goal space, evaluation set), x = environment steps,
+# one colour per method, the mean over seeds as a line and ± one standard deviation as a band.
+
+METRICS = {"success": "success rate (fraction of episodes)",
+           "maintenance": "goal maintenance (fraction of steps at the goal)",
+           "distance": "average distance to the goal"}
+METHOD_COLORS = {"ucgr": "tab:red", "crl": "tab:blue", "mega": "tab:green"}
+_METHOD_ORDER = {"ucgr": 0, "mega": 1, "crl": 2}
+_NOT_VARIANTS = {"method", "desired", "seed", "run_dir"}
+_LINESTYLES = ("-", "--", ":", "-.")
+
+
+def _distance_unit(env: str) -> str:
+    if env.startswith("antmaze"):
+        return "m"
+    if env.startswith("navix"):
+        return "grid cells, Manhattan"
+    return "maze cells"
+
+
+class CellRun:
+    """One run directory (one sweep cell, or one ``ucgr train`` run): its configuration and rows."""
+
+    def __init__(self, path: Path):
+        import json
+
+        self.path = Path(path)
+        cfg = json.loads((self.path / "config.json").read_text()) if (self.path / "config.json").is_file() else {}
+        self.seeds = cfg.pop("seeds", None)
+        self.cfg = cfg
+        self.rows = []
+        for line in (self.path / "metrics.jsonl").read_text().splitlines():
+            try:
+                self.rows.append(json.loads(line))
+            except json.JSONDecodeError:  # a row cut short: ignored
+                break
+        self.env = cfg.get("env", self.path.name)
+        self.goal = cfg.get("goal", "substate")
+        self.method = cfg.get("method", "?")
+        self.desired = cfg.get("desired", "easy")
+
+    @property
+    def same_sets(self) -> bool:
+        """Whether the easy and hard sets are one set (Navix): read from the metrics themselves."""
+        keys = [k[len("easy/"):] for k in (self.rows[0] if self.rows else {}) if k.startswith("easy/")]
+        return bool(self.rows) and all(r.get(f"easy/{k}") == r.get(f"hard/{k}") for r in self.rows for k in keys)
+
+    @property
+    def eval_sets(self) -> tuple:
+        """The evaluation sets this run is compared on: crl only on the set it trained on."""
+        if self.same_sets:
+            return ("easy",)
+        return (self.desired,) if self.method == "crl" else ("easy", "hard")
+
+
+def find_runs(paths) -> list[CellRun]:
+    """Every run directory in ``paths`` (each a run directory or a folder of them, e.g. a sweep)."""
+    runs = []
+    for p in paths:
+        p = Path(p)
+        found = [p] if (p / "metrics.jsonl").is_file() else sorted(q.parent for q in p.rglob("metrics.jsonl"))
+        runs += [CellRun(q) for q in found]
+    return [r for r in runs if r.rows]
+
+
+def seed_stats(rows: list[dict], key: str):
+    """(x, mean, std, n): over seeds at each environment step where every seed has a row (std: ddof=0)."""
+    seeds = sorted({r["seed"] for r in rows})
+    by = {}
+    for r in rows:
+        by.setdefault(r["env_steps"], {})[r["seed"]] = r[key]
+    xs = sorted(x for x, v in by.items() if len(v) == len(seeds))
+    vals = np.array([[by[x][s] for s in seeds] for x in xs], float).reshape(len(xs), len(seeds))
+    return np.array(xs, float), vals.mean(1), vals.std(1), len(seeds)
+
+
+def panels(runs: list[CellRun], metric: str = "success", eval_set: str | None = None) -> list[dict]:
+    """Group runs into panels (task, goal space, evaluation set) and series (method and any setting that
+    differs between the panel's runs). Each series carries the arrays it is drawn from."""
+    if metric not in METRICS:
+        raise ValueError(f"metric must be one of {', '.join(METRICS)}; got {metric!r}")
+    groups = {}
+    order = []
+    for r in runs:
+        for s in r.eval_sets:
+            if eval_set and s != eval_set and not r.same_sets:
+                continue
+            k = (r.env, r.goal, s)
+            if k not in groups:
+                groups[k] = []
+                order.append(k)
+            groups[k].append(r)
+    out = []
+    for env, goal, s in order:
+        members = groups[(env, goal, s)]
+        keys = sorted({k for r in members for k in r.cfg} - _NOT_VARIANTS)
+        varying = [k for k in keys if len({repr(r.cfg.get(k)) for r in members}) > 1]
+        series = []
+        for r in sorted(members, key=lambda r: (_METHOD_ORDER.get(r.method, 9), [repr(r.cfg.get(k)) for k in varying])):
+            variant = ", ".join(f"{k}={r.cfg.get(k)}" for k in varying)
+            x, m, sd, n = seed_stats(r.rows, f"{s}/{metric}")
+            series.append({"label": r.method + (f" ({variant})" if variant else ""), "method": r.method,
+                           "variant": variant, "x": x, "mean": m, "std": sd, "seeds": n, "run": str(r.path),
+                           "run_obj": r})
+        same = all(r.same_sets for r in members)
+        title = f"{env} · {goal} goals · " + ("easy = hard evaluation" if same else f"{s} evaluation")
+        out.append({"env": env, "goal": goal, "eval_set": s, "title": title, "series": series, "same_sets": same})
+    return out
+
+
+def draw_figure(runs: list[CellRun], metric: str = "success", eval_set: str | None = None, title: str = ""):
+    """The figure (a matplotlib Figure) and its panels (the arrays drawn, for checks and tables)."""
+    ps = panels(runs, metric, eval_set)
+    if not ps:
+        raise ValueError("nothing to plot: no run has metrics rows")
+    # rows = tasks, columns = (goal space, evaluation set); a single column is laid out as a row
+    tasks = list(dict.fromkeys(p["env"] for p in ps))
+    cols = list(dict.fromkeys((p["goal"], p["eval_set"]) for p in ps))
+    if len(cols) == 1:
+        ncols = min(len(tasks), 5)
+        nrows = -(-len(tasks) // ncols)
+        where = {(p["env"], p["goal"], p["eval_set"]): divmod(tasks.index(p["env"]), ncols) for p in ps}
+    else:
+        nrows, ncols = len(tasks), len(cols)
+        where = {(p["env"], p["goal"], p["eval_set"]): (tasks.index(p["env"]), cols.index((p["goal"], p["eval_set"])))
+                 for p in ps}
+    fig, axes = plt.subplots(nrows, ncols, figsize=(3.6 * ncols, 2.9 * nrows + 0.9), dpi=110, squeeze=False)
+    used = set()
+    handles = {}
+    for p in ps:
+        i, j = where[(p["env"], p["goal"], p["eval_set"])]
+        ax = axes[i][j]
+        used.add((i, j))
+        p["ax"] = ax
+        variants = list(dict.fromkeys(s["variant"] for s in p["series"]))
+        for s in p["series"]:
+            color = METHOD_COLORS.get(s["method"], None)
+            ls = _LINESTYLES[variants.index(s["variant"]) % len(_LINESTYLES)]
+            (line,) = ax.plot(s["x"], s["mean"], color=color, ls=ls, lw=1.6, label=s["label"],
+                              marker="o" if len(s["x"]) < 3 else None, ms=3)
+            band = ax.fill_between(s["x"], s["mean"] - s["std"], s["mean"] + s["std"], color=line.get_color(),
+                                   alpha=0.2, lw=0)
+            s["line"], s["band"] = line, band
+            handles.setdefault(s["label"], line)
+        ax.set_title(p["title"], fontsize=9)
+        ax.set_xlabel("environment steps (per seed)")
+        unit = _distance_unit(p["env"])
+        ax.set_ylabel(METRICS[metric] + (f" ({unit})" if metric == "distance" else ""), fontsize=8)
+        if metric != "distance":
+            ax.set_ylim(-0.03, 1.03)
+        ax.grid(alpha=0.3)
+        ax.ticklabel_format(axis="x", style="sci", scilimits=(0, 3))
+    for i in range(nrows):
+        for j in range(ncols):
+            if (i, j) not in used:
+                axes[i][j].set_visible(False)
+    seeds = sorted({s["seeds"] for p in ps for s in p["series"]})
+    n = "/".join(map(str, seeds))
+    fig.suptitle((title + ": " if title else "") + f"{METRICS[metric].split(' (')[0]}, mean ± 1 std over {n} "
+                 f"seed{'s' if seeds != [1] else ''}", fontsize=11)
+    fig.legend(list(handles.values()), list(handles.keys()), loc="upper center", ncol=min(len(handles), 6),
+               bbox_to_anchor=(0.5, 1 - 0.45 / (2.9 * nrows + 0.9)), fontsize=9, frameon=False)
+    fig.tight_layout(rect=(0, 0, 1, 1 - 0.8 / (2.9 * nrows + 0.9)))
+    return fig, ps
+
+
+def save_figure(fig, stem: Path) -> list[Path]:
+    stem = Path(stem)
+    stem.parent.mkdir(parents=True, exist_ok=True)
+    paths = [stem.with_suffix(".png"), stem.with_suffix(".pdf")]
+    for p in paths:
+        fig.savefig(p, bbox_inches="tight")
+    plt.close(fig)
+    return paths
+
+
+def final_table(runs: list[CellRun], eval_set: str | None = None) -> list[dict]:
+    """Each cell's final metrics (its last evaluation), mean ± std over seeds, per evaluation set."""
+    out = []
+    ps = {m: panels(runs, m, eval_set) for m in METRICS}
+    for pi, p in enumerate(ps["success"]):
+        for si, s in enumerate(p["series"]):
+            r = s["run_obj"]
+            row = {"task": p["env"], "goal": p["goal"], "eval_set": "easy=hard" if p["same_sets"] else p["eval_set"],
+                   "method": s["method"], "settings": s["variant"], "seeds": s["seeds"],
+                   "env_steps": int(s["x"][-1]) if len(s["x"]) else 0, "run": r.path.name}
+            for m in METRICS:
+                sm = ps[m][pi]["series"][si]
+                row[f"{m}_mean"] = float(sm["mean"][-1]) if len(sm["mean"]) else float("nan")
+                row[f"{m}_std"] = float(sm["std"][-1]) if len(sm["std"]) else float("nan")
+            out.append(row)
+    return out
+
+
+def write_table(rows: list[dict], stem: Path) -> list[Path]:
+    import csv
+
+    stem = Path(stem)
+    stem.parent.mkdir(parents=True, exist_ok=True)
+    md, cs = stem.with_suffix(".md"), stem.with_suffix(".csv")
+    with open(cs, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0].keys()) if rows else ["task"])
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
+    lines = ["| task | goals | evaluation | method | settings | seeds | env steps | success | maintenance | distance |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        cells = [f"{r[f'{m}_mean']:.3f} ± {r[f'{m}_std']:.3f}" for m in METRICS]
+        lines.append(f"| {r['task']} | {r['goal']} | {r['eval_set']} | {r['method']} | {r['settings'] or '—'} | "
+                     f"{r['seeds']} | {r['env_steps']:,} | " + " | ".join(cells) + " |")
+    md.write_text("Final evaluation of each cell: mean ± std over seeds (std with ddof=0).\n\n" + "\n".join(lines) + "\n")
+    return [md, cs]
+
+
+def report(paths, out: Path, metrics=("success",), eval_set: str | None = None, title: str = "") -> list[Path]:
+    """Figures (PNG and PDF, one per metric) and the final-metrics table (Markdown and CSV) into ``out``."""
+    runs = find_runs(paths)
+    if not runs:
+        raise FileNotFoundError(f"no run with metrics rows in {', '.join(map(str, paths))}")
+    out = Path(out)
+    written = []
+    suffix = f"_{eval_set}" if eval_set else ""
+    for m in metrics:
+        fig, _ = draw_figure(runs, m, eval_set, title)
+        written += save_figure(fig, out / f"{m}{suffix}")
+    written += write_table(final_table(runs, eval_set), out / f"final{suffix}")
+    return written
