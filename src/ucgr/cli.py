@@ -298,8 +298,8 @@ def _split(values) -> list[str]:
 @click.option("--config", "config_file", type=str, default=None, help="TOML/YAML/JSON file of shared settings")
 @click.option("--out", type=click.Path(file_okay=False), default=None,
               help="sweep folder (default: sweeps/<suite>-<scale>, or sweeps/custom)")
-@click.option("--jobs", type=click.IntRange(min=1), default=1, show_default=True,
-              help="cells trained at once, each in its own worker process")
+@click.option("--jobs", type=click.IntRange(min=1), default=None,
+              help="cells trained at once, each in its own worker process (default: 2 at the smoke scale, else 1)")
 @click.option("--fast-compile/--no-fast-compile", default=None,
               help="XLA optimisations off (default: on for the smoke scale only)")
 @click.option("--plot/--no-plot", "do_plot", default=True, show_default=True,
@@ -329,6 +329,7 @@ def sweep(suite, scale, envs_, methods, goals, seeds, sets, config_file, out, jo
         cells, sc = sw.suite_cells(suite, scale, tasks=envs_, methods=methods, goals=goals, seeds=seeds,
                                    overrides=overrides, grid=grid)
         fast = sc.fast_compile if fast_compile is None else fast_compile
+        jobs = jobs or sc.jobs
         out = Path(out or f"sweeps/{suite}-{scale}")
     else:
         if not envs_:
@@ -336,6 +337,7 @@ def sweep(suite, scale, envs_, methods, goals, seeds, sets, config_file, out, jo
         cells = sw.expand(envs_, methods or ["crl", "ucgr", "mega"], goals or ["substate"], seeds or 1,
                           overrides, grid)
         fast = bool(fast_compile)
+        jobs = jobs or 1
         out = Path(out or "sweeps/custom")
     if dry_run:
         for c in cells:

@@ -34,6 +34,7 @@ class Scale:
     settings: dict = field(default_factory=dict)        # shared by every cell
     steps: dict = field(default_factory=dict)           # task -> total env steps per seed (overrides)
     fast_compile: bool = False                          # XLA optimisations off (smoke only)
+    jobs: int = 1                                       # cells trained at once (worker processes)
     note: str = ""
 
 
@@ -57,7 +58,7 @@ _NAVIX = ("navix-empty", "navix-fourrooms", "navix-doorkey", "navix-keycorridor-
 
 
 def _smoke(seeds=2, **extra):
-    return Scale(seeds=seeds, settings={**SMOKE, **extra}, fast_compile=True,
+    return Scale(seeds=seeds, settings={**SMOKE, **extra}, fast_compile=True, jobs=2,
                  note="minimum per cell: prefill 256 steps, 2 rounds of 2 updates, 2 evaluations of 8 episodes; "
                       "16 envs, 1 hidden layer of 32 units")
 

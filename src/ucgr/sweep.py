@@ -75,7 +75,8 @@ def expand(tasks: Sequence[str], methods: Sequence[str], goals: Sequence[str] = 
     ``steps``: task -> env steps (overrides ``base``). ``crl`` trains on the evaluation set it is
     compared on: one cell per set (``desired`` = ``easy``, ``hard``) unless ``desired`` is in the grid,
     and one cell where the task's two sets are the same; ``ucgr`` and ``mega`` never see the desired
-    distribution: one cell each, compared on both sets. With ``check``, every cell is validated
+    distribution: one cell each, compared on both sets. A single ``desired`` in ``base`` gives crl that
+    one cell. With ``check``, every cell is validated
     (before anything compiles), except those of tasks this build does not have, which are an error.
     """
     base = dict(base or {})
@@ -99,7 +100,8 @@ def expand(tasks: Sequence[str], methods: Sequence[str], goals: Sequence[str] = 
                 shared["steps"] = steps[env]
             for method in methods:
                 if method == "crl":
-                    desired = grid_desired or (["easy"] if same_eval_sets(env) else list(EVAL_SETS))
+                    desired = grid_desired or ([base["desired"]] if "desired" in base else
+                                               ["easy"] if same_eval_sets(env) else list(EVAL_SETS))
                 else:
                     desired = [shared.get("desired", "easy")]
                 for d in desired:
@@ -194,7 +196,7 @@ def fast_compile(on: bool):
     if not on:
         yield
         return
-    old = jax.config.jax_disable_most_optimizations
+    old = bool(jax.config.read("jax_disable_most_optimizations"))
     jax.config.update("jax_disable_most_optimizations", True)
     try:
         yield

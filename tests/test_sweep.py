@@ -1,0 +1,289 @@
+"""Sweeps: the grid and its fairness rules, skip/resume/fail per cell, and the figures' statistics."""
+
+import json
+
+import numpy as np
+import pytest
+
+from ucgr import cli, suites
+from ucgr import sweep as sw
+from ucgr.config import ConfigError
+
+TINY = dict(num_envs=16, unroll_length=8, updates_per_round=2, batch_size=32, hidden=32, layers=1, repr_dim=16,
+            prefill_steps=256, buffer_size=4096, num_evals=2, eval_episodes=8, steps=256 + 2 * 128,
+            mega_kde_samples=64, mega_pool=64, mega_candidates=8, ucgr_subset=4)
+
+
+# ---------------------------------------------------------------------------------------------
+# grid expansion and fairness (pure Python)
+
+def _shared(cfg):
+    d = cfg.to_dict()
+    for k in ("method", "desired"):
+        d.pop(k)
+    return d
+
+
+@pytest.mark.parametrize("scale", suites.SCALES)
+def test_pointmaze_suite_is_fair(scale):
+    cells, sc = sw.suite_cells("pointmaze", scale)
+    assert len(cells) == 3 * 2 * 4  # layouts × goal spaces × (crl-easy, crl-hard, ucgr, mega)
+    for env in suites.SUITES["pointmaze"].tasks:
+        for goal in ("substate", "full"):
+            group = [c for c in cells if c.cfg.env == env and c.cfg.goal == goal]
+            kinds = sorted((c.cfg.method, c.cfg.desired if c.cfg.method == "crl" else "-") for c in group)
+            assert kinds == [("crl", "easy"), ("crl", "hard"), ("mega", "-"), ("ucgr", "-")]
+            # every setting but the goal strategy (method, crl's desired set) is shared
+            assert all(_shared(c.cfg) == _shared(group[0].cfg) for c in group)
+            assert all(c.seeds == list(range(sc.seeds)) for c in group)
+            sets = {(c.cfg.method, c.cfg.desired if c.cfg.method == "crl" else "-"): c.eval_sets for c in group}
+            assert sets[("crl", "easy")] == ("easy",) and sets[("crl", "hard")] == ("hard",)
+            assert sets[("ucgr", "-")] == sets[("mega", "-")] == ("easy", "hard")
+    assert len({c.name for c in cells}) == len(cells)
+
+
+def test_navix_suite_one_crl_cell_per_task():
+    cells, _ = sw.suite_cells("navix", "smoke")
+    assert len(cells) == 5 * 3
+    for env in suites.SUITES["navix"].tasks:
+        group = [c for c in cells if c.cfg.env == env]
+        assert sorted(c.cfg.method for c in group) == ["crl", "mega", "ucgr"]
+        assert all(c.eval_sets == ("easy",) for c in group)
+        assert all(_shared(c.cfg) == _shared(group[0].cfg) for c in group)
+
+
+def test_antmaze_suites_listed_and_checked_only_when_the_task_exists():
+    for name, goal in (("antmaze-substate", "substate"), ("antmaze-full", "full")):
+        cells, _ = sw.suite_cells(name, "paper", check=False)
+        assert len(cells) == 3 * 4 and {c.cfg.goal for c in cells} == {goal}
+        if sw.task_available("antmaze-u"):
+            sw.suite_cells(name, "smoke")
+        else:
+            with pytest.raises(ConfigError, match="not available"):
+                sw.suite_cells(name, "smoke")
+
+
+def test_explicit_grid_and_set_lists():
+    cells = sw.expand(["pointmaze-u"], ["crl", "ucgr"], ["substate"], 2, TINY, {"critic_lr": [1e-3, 3e-4]})
+    assert len(cells) == 2 * 3
+    assert {c.cfg.critic_lr for c in cells} == {1e-3, 3e-4}
+    for lr in (1e-3, 3e-4):
+        group = [c for c in cells if c.cfg.critic_lr == lr]
+        assert all(_shared(c.cfg) == _shared(group[0].cfg) for c in group)
+    with pytest.raises(ConfigError, match="set by the sweep"):
+        sw.expand(["pointmaze-u"], ["crl"], grid={"method": ["crl", "ucgr"]})
+    with pytest.raises(ConfigError, match="did you mean"):
+        sw.expand(["pointmaze-u"], ["crl"], base={"critc_lr": 1e-3})
+    with pytest.raises(ConfigError, match="cell pointmaze-u__substate__crl-easy: steps must be"):
+        sw.expand(["pointmaze-u"], ["crl"], base={"steps": 0})
+
+
+def test_suite_table_in_readme():
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    for line in suites.budgets_markdown().splitlines()[2:]:
+        assert line in readme, f"README suites table is stale: {line}"
+
+
+# ---------------------------------------------------------------------------------------------
+# running: interrupt between cells, restart skips finished cells; a failed cell does not stop the rest
+
+def _set_args(d):
+    return [a for k, v in d.items() for a in ("--set", f"{k}={v}")]
+
+
+def test_interrupted_sweep_restarts_and_skips_finished_cells(tmp_path, monkeypatch, capsys):
+    from ucgr import runner
+
+    cells = sw.expand(["pointmaze-u"], ["crl", "ucgr"], ["substate"], 1, TINY, {"desired": ["easy"]})
+    assert [c.name for c in cells] == ["pointmaze-u__substate__crl-easy", "pointmaze-u__substate__ucgr"]
+    real, calls = runner.run, []
+
+    def interrupt_second(cfg, **kw):
+        calls.append(cfg.method)
+        if len(calls) == 2:  # between cells: the first has finished, the second never starts
+            raise KeyboardInterrupt
+        return real(cfg, **kw)
+
+    monkeypatch.setattr(runner, "run", interrupt_second)
+    out = tmp_path / "sw"
+    with pytest.raises(KeyboardInterrupt):
+        sw.run_sweep(cells, out, fast=True, progress=False)
+    assert (out / cells[0].name / sw.DONE).is_file() and not (out / cells[1].name / sw.DONE).is_file()
+    status = json.loads((out / "status.json").read_text())["cells"]
+    assert status[cells[0].name]["state"] == "done" and status[cells[1].name]["state"] == "interrupted"
+    first_rows = (out / cells[0].name / "metrics.jsonl").read_text()
+
+    # the same sweep from the command line: only the unfinished cell trains
+    calls.clear()
+    monkeypatch.setattr(runner, "run", lambda cfg, **kw: calls.append(cfg.method) or real(cfg, **kw))
+    capsys.readouterr()
+    cli.main(["sweep", "--env", "pointmaze-u", "--method", "crl,ucgr", "--seeds", "1", "--fast-compile", "--quiet",
+              "--out", str(out), "--set", "desired=easy", *_set_args(TINY)])
+    text = capsys.readouterr().out
+    assert calls == ["ucgr"]
+    assert f"skip {cells[0].name}: finished already" in text
+    assert "1 finished already, 1 to run" in text
+    assert (out / cells[0].name / "metrics.jsonl").read_text() == first_rows  # untouched
+    for c in cells:
+        for f in ("config.json", "metrics.csv", "metrics.jsonl", "summary.json", "params.msgpack", sw.DONE):
+            assert (out / c.name / f).is_file(), (c.name, f)
+    assert (out / "figures" / "success.png").is_file() and (out / "figures" / "final.md").is_file()
+    status = json.loads((out / "status.json").read_text())
+    assert status["counts"] == {"done": 2}
+
+
+def test_failed_cell_is_reported_and_the_others_run(tmp_path, monkeypatch, capsys):
+    from ucgr import runner
+
+    def fake(cfg, seeds=None, run_dir=None, **kw):
+        if cfg.method == "mega":
+            raise runner.NonFiniteError("non-finite parameters during evaluation interval 1")
+        run_dir.mkdir(parents=True, exist_ok=True)
+        (run_dir / "config.json").write_text(json.dumps({**cfg.to_dict(), "seeds": seeds}))
+        rows = [{"seed": s, "eval": 1, "env_steps": 512, "easy/success": 0.5, "hard/success": 0.25} for s in seeds]
+        return runner.RunResult(run_dir=run_dir, rows=rows, wall_time=1.0, env_steps=512)
+
+    monkeypatch.setattr(runner, "run", fake)
+    cells = sw.expand(["pointmaze-u"], ["mega", "ucgr"], ["substate"], 2, TINY)
+    with pytest.raises(sw.SweepFailed, match="1 of 2 cells failed: pointmaze-u__substate__mega"):
+        sw.run_sweep(cells, tmp_path, progress=False)
+    out = capsys.readouterr().out
+    assert "FAILED pointmaze-u__substate__mega: NonFiniteError" in out
+    assert (tmp_path / "pointmaze-u__substate__ucgr" / sw.DONE).is_file()
+    assert "NonFiniteError" in (tmp_path / "pointmaze-u__substate__mega" / "error.txt").read_text()
+    status = json.loads((tmp_path / "status.json").read_text())["cells"]
+    assert status["pointmaze-u__substate__mega"]["state"] == "failed"
+    # the command line: exit code 1 and one line naming the failed cell
+    with pytest.raises(SystemExit) as e:
+        cli.main(["sweep", "--env", "pointmaze-u", "--method", "mega,ucgr", "--seeds", "2", "--quiet", "--no-plot",
+                  "--out", str(tmp_path), *_set_args(TINY)])
+    assert e.value.code == 1
+    assert "skip pointmaze-u__substate__ucgr: finished already" in capsys.readouterr().out
+
+
+def test_changed_settings_refused_on_restart(tmp_path, monkeypatch):
+    from ucgr import runner
+
+    d = tmp_path / "pointmaze-u__substate__ucgr"
+    d.mkdir()
+    cells = sw.expand(["pointmaze-u"], ["ucgr"], ["substate"], 1, TINY)
+    (d / "config.json").write_text(json.dumps({**cells[0].cfg.replace(critic_lr=1.0).to_dict(), "seeds": [0]}))
+    (d / sw.DONE).write_text("{}")
+    monkeypatch.setattr(runner, "run", lambda *a, **k: pytest.fail("trained"))
+    with pytest.raises(ConfigError, match="other settings"):
+        sw.run_sweep(cells, tmp_path, progress=False)
+
+
+# ---------------------------------------------------------------------------------------------
+# figures: the plotted mean and band are numpy's mean and std over seeds
+
+def _fake_run(root, name, method, desired, seeds, steps, rng, env="pointmaze-u"):
+    from ucgr.config import Config
+
+    d = root / name
+    d.mkdir(parents=True)
+    (d / "config.json").write_text(json.dumps({**Config(env=env, method=method, desired=desired).to_dict(),
+                                               "seeds": seeds}))
+    vals = {}
+    with open(d / "metrics.jsonl", "w") as f:
+        for e, x in enumerate(steps, 1):
+            for s in seeds:
+                row = {"seed": s, "eval": e, "env_steps": x}
+                for st in ("easy", "hard"):
+                    for m in ("success", "maintenance", "distance"):
+                        row[f"{st}/{m}"] = vals[(st, m, x, s)] = float(rng.uniform(0, 1 if m != "distance" else 5))
+                f.write(json.dumps(row) + "\n")
+    return vals
+
+
+def test_plot_mean_and_std_match_numpy(tmp_path):
+    from ucgr.plots import draw_figure, find_runs, report
+
+    rng = np.random.default_rng(0)
+    seeds, steps = [0, 1, 2], [1000, 2000, 3000, 4000]
+    truth = {"ucgr": _fake_run(tmp_path, "u", "ucgr", "easy", seeds, steps, rng),
+             "mega": _fake_run(tmp_path, "m", "mega", "easy", seeds, steps, rng),
+             "crl-easy": _fake_run(tmp_path, "ce", "crl", "easy", seeds, steps, rng),
+             "crl-hard": _fake_run(tmp_path, "ch", "crl", "hard", seeds, steps, rng)}
+    runs = find_runs([tmp_path])
+    assert len(runs) == 4
+    for metric in ("success", "maintenance", "distance"):
+        fig, ps = draw_figure(runs, metric)
+        assert [p["eval_set"] for p in ps] == ["easy", "hard"]
+        for p in ps:
+            ax = p["ax"]
+            labels = [ln.get_label() for ln in ax.lines]
+            assert sorted(labels) == ["crl", "mega", "ucgr"]  # one curve per method, crl of the panel's own set
+            bands = ax.collections
+            assert len(bands) == len(ax.lines) == 3
+            for line, band, s in zip(ax.lines, bands, p["series"]):
+                key = s["method"] if s["method"] != "crl" else f"crl-{p['eval_set']}"
+                vals = np.array([[truth[key][(p["eval_set"], metric, x, sd)] for sd in seeds] for x in steps])
+                np.testing.assert_allclose(line.get_xdata(), steps)
+                np.testing.assert_allclose(line.get_ydata(), vals.mean(1), rtol=1e-12)
+                verts = band.get_paths()[0].vertices
+                lo, hi = vals.mean(1) - vals.std(1), vals.mean(1) + vals.std(1)
+                for x, a, b in zip(steps, lo, hi):
+                    ys = verts[np.isclose(verts[:, 0], x), 1]
+                    assert np.isclose(ys.min(), a) and np.isclose(ys.max(), b)
+            assert ax.get_xlabel().startswith("environment steps") and ax.get_ylabel() and ax.get_title()
+        assert fig.legends
+        import matplotlib.pyplot as plt
+
+        plt.close(fig)
+    files = report([tmp_path], tmp_path / "fig", ["success"])
+    assert all(f.is_file() for f in files)
+    assert {f.name for f in files} == {"success.png", "success.pdf", "final.md", "final.csv"}
+    import csv
+
+    rows = list(csv.DictReader(open(tmp_path / "fig" / "final.csv")))
+    assert len(rows) == 6  # easy: ucgr, mega, crl-easy; hard: ucgr, mega, crl-hard
+    r = next(r for r in rows if r["eval_set"] == "hard" and r["method"] == "crl")
+    final = np.array([truth["crl-hard"][("hard", "success", steps[-1], s)] for s in seeds])
+    assert np.isclose(float(r["success_mean"]), final.mean(), rtol=1e-5)
+    assert np.isclose(float(r["success_std"]), final.std(), rtol=1e-5)
+    md = (tmp_path / "fig" / "final.md").read_text()
+    assert f"{final.mean():.3f} ± {final.std():.3f}" in md
+
+
+def test_plot_command(tmp_path, capsys):
+    rng = np.random.default_rng(1)
+    _fake_run(tmp_path, "a", "ucgr", "easy", [0, 1], [10, 20], rng)
+    _fake_run(tmp_path, "b", "crl", "easy", [0, 1], [10, 20], rng)
+    cli.main(["plot", str(tmp_path), "--metric", "distance", "--eval-set", "easy", "--out", str(tmp_path / "o")])
+    assert (tmp_path / "o" / "distance_easy.png").is_file() and (tmp_path / "o" / "distance_easy.pdf").is_file()
+    cli.main(["plot", str(tmp_path / "a")])  # one run directory: its curves too, as before
+    assert (tmp_path / "a" / "curves.png").is_file() and (tmp_path / "a" / "figures" / "success.png").is_file()
+    with pytest.raises(SystemExit) as e:
+        cli.main(["plot", str(tmp_path / "nothing")])
+    assert e.value.code == 2
+
+
+# ---------------------------------------------------------------------------------------------
+# whole suites at the smoke scale (minutes; run with -m suite)
+
+@pytest.mark.suite
+@pytest.mark.parametrize("suite", ["pointmaze", "navix"])
+def test_smoke_suite_runs_and_draws_its_figure(tmp_path, suite, capsys):
+    import time
+
+    from ucgr.plots import draw_figure, find_runs
+
+    out = tmp_path / suite
+    t0 = time.perf_counter()
+    cli.main(["sweep", "--suite", suite, "--scale", "smoke", "--out", str(out), "--quiet"])
+    wall = time.perf_counter() - t0
+    cells, _ = sw.suite_cells(suite, "smoke")
+    for c in cells:
+        assert (out / c.name / sw.DONE).is_file(), c.name
+    for f in ("success.png", "success.pdf", "maintenance.png", "distance.png", "final.md", "final.csv"):
+        assert (out / "figures" / f).is_file(), f
+    fig, ps = draw_figure(find_runs([out]), "success")
+    n_panels = {"pointmaze": 3 * 2 * 2, "navix": 5}[suite]
+    assert len(ps) == n_panels
+    for p in ps:
+        assert sorted(ln.get_label() for ln in p["ax"].lines) == ["crl", "mega", "ucgr"], p["title"]
+    with capsys.disabled():
+        print(f"\n{suite} smoke suite: {len(cells)} cells in {wall:.0f}s")
