@@ -157,6 +157,12 @@ def find_runs(paths) -> list[CellRun]:
     for p in paths:
         p = Path(p)
         found = [p] if (p / "metrics.jsonl").is_file() else sorted(q.parent for q in p.rglob("metrics.jsonl"))
+        plan = p / "sweep.json"
+        if plan.is_file():  # a sweep: its cells in the order of its plan (tasks as the suite lists them)
+            import json
+
+            order = {c["name"]: i for i, c in enumerate(json.loads(plan.read_text())["cells"])}
+            found.sort(key=lambda q: (order.get(q.name, len(order)), q.name))
         runs += [CellRun(q) for q in found]
     return [r for r in runs if r.rows]
 
@@ -257,8 +263,8 @@ def draw_figure(runs: list[CellRun], metric: str = "success", eval_set: str | No
     fig.suptitle((title + ": " if title else "") + f"{METRICS[metric].split(' (')[0]}, mean ± 1 std over {n} "
                  f"seed{'s' if seeds != [1] else ''}", fontsize=11)
     fig.legend(list(handles.values()), list(handles.keys()), loc="upper center", ncol=min(len(handles), 6),
-               bbox_to_anchor=(0.5, 1 - 0.45 / (2.9 * nrows + 0.9)), fontsize=9, frameon=False)
-    fig.tight_layout(rect=(0, 0, 1, 1 - 0.8 / (2.9 * nrows + 0.9)))
+               bbox_to_anchor=(0.5, 1 - 0.3 / (2.9 * nrows + 0.9)), fontsize=9, frameon=False)
+    fig.tight_layout(rect=(0, 0, 1, 1 - 0.5 / (2.9 * nrows + 0.9)))
     return fig, ps
 
 

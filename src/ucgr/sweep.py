@@ -236,6 +236,13 @@ def train_cell(cell_dict: dict, run_dir: str, resume: bool, progress: bool = Fal
 
 def _worker_init(fast: bool):
     os.environ.setdefault("PYTHONWARNINGS", "ignore")
+    try:  # Linux: a worker dies with the sweep that started it
+        import ctypes
+        import signal
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
     if fast:
         import jax
 
@@ -326,6 +333,8 @@ def run_sweep(cells: list[Cell], out: str | os.PathLike, *, jobs: int = 1, fast:
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
+        from ucgr import runner
+
         ctx = mp.get_context("spawn")
         with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_worker_init,
                                  initargs=(fast,)) as pool:
@@ -339,11 +348,17 @@ def run_sweep(cells: list[Cell], out: str | os.PathLike, *, jobs: int = 1, fast:
                     c = futs[f]
                     try:
                         info = f.result()
+                    except runner.Interrupted:
+                        raise KeyboardInterrupt from None
                     except Exception as e:  # the worker itself died
                         info = {"state": "failed", "error": f"{type(e).__name__}: {e}", "wall_time": 0.0}
                     finished(i, c, info)
             except BaseException:
                 pool.shutdown(wait=False, cancel_futures=True)
+                # the running cells write a checkpoint at their next safe point and stop (SIGTERM)
+                for proc in list(getattr(pool, "_processes", {}).values()):
+                    with contextlib.suppress(OSError):
+                        proc.terminate()
                 for f, c in futs.items():
                     if c.name not in outcome:
                         status.set(c.name, state="interrupted")
