@@ -148,7 +148,8 @@ def suite_cells(suite: str, scale: str, *, tasks=None, methods=None, goals=None,
         return list(given)
 
     base = {**sc.settings, **(overrides or {})}
-    st = {k: v for k, v in sc.steps.items()} if "steps" not in (overrides or {}) else None
+    given = set(overrides or {}) | set(grid or {})
+    st = None if "steps" in given else dict(sc.steps)
     cells = expand(pick(tasks, s.tasks, "task"), pick(methods, s.methods, "method"), pick(goals, s.goals, "goal space"),
                    seeds or sc.seeds, base, grid, st, check=check)
     return cells, sc
@@ -354,11 +355,14 @@ def run_sweep(cells: list[Cell], out: str | os.PathLike, *, jobs: int = 1, fast:
                         info = {"state": "failed", "error": f"{type(e).__name__}: {e}", "wall_time": 0.0}
                     finished(i, c, info)
             except BaseException:
+                procs = list((getattr(pool, "_processes", None) or {}).values())
                 pool.shutdown(wait=False, cancel_futures=True)
                 # the running cells write a checkpoint at their next safe point and stop (SIGTERM)
-                for proc in list(getattr(pool, "_processes", {}).values()):
+                for proc in procs:
                     with contextlib.suppress(OSError):
                         proc.terminate()
+                echo("interrupted: the running cells stop at their next safe point (checkpoint written); "
+                     "run the same command again to go on")
                 for f, c in futs.items():
                     if c.name not in outcome:
                         status.set(c.name, state="interrupted")
