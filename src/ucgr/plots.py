@@ -246,7 +246,7 @@ def draw_figure(runs: list[CellRun], metric: str = "success", eval_set: str | No
                                    alpha=0.2, lw=0)
             s["line"], s["band"] = line, band
             handles.setdefault(s["label"], line)
-        ax.set_title(p["title"], fontsize=9)
+        ax.set_title(p["title"], fontsize=8)
         ax.set_xlabel("environment steps (per seed)")
         unit = _distance_unit(p["env"])
         ax.set_ylabel(METRICS[metric] + (f" ({unit})" if metric == "distance" else ""), fontsize=8)
@@ -254,6 +254,7 @@ def draw_figure(runs: list[CellRun], metric: str = "success", eval_set: str | No
             ax.set_ylim(-0.03, 1.03)
         ax.grid(alpha=0.3)
         ax.ticklabel_format(axis="x", style="sci", scilimits=(0, 3))
+        ax.ticklabel_format(axis="y", useOffset=False)
     for i in range(nrows):
         for j in range(ncols):
             if (i, j) not in used:
