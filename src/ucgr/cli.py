@@ -209,6 +209,14 @@ def envs():
 
             click.echo(f"{name:24s} goals: {', '.join(spaces):15s} eval: easy = hard (the same 1 goal: a state "
                        f"that solves the task); episode {navix_tasks.default_episode_length(name)} steps; {desc}")
+        elif name.startswith("antmaze-"):
+            # Building an ant task loads Brax: list it from its layout instead.
+            from ucgr.envs.ant_maze import EPISODE_LENGTH
+            from ucgr.envs.layouts import BUILTIN
+
+            lay = BUILTIN[name.split("-", 1)[1]]
+            click.echo(f"{name:24s} goals: {', '.join(spaces):15s} eval: easy ({len(lay.easy)} goals), hard "
+                       f"({len(lay.hard)} goals); episode {EPISODE_LENGTH} steps; {desc}")
         else:
             t = make(name, spaces[0])
             sets = ", ".join(f"{k} ({len(v)} goals)" for k, v in t.eval_goals.items())
@@ -247,6 +255,24 @@ def plot(run_dir):
         raise ConfigError(f"{p} holds no rows yet")
     training_curves(rows, Path(run_dir) / "curves.png", title=Path(run_dir).name)
     click.echo(f"wrote {Path(run_dir) / 'curves.png'}")
+
+
+@cli.command()
+@click.argument("run_dir", type=click.Path(file_okay=False))
+@click.option("--episodes", type=click.IntRange(min=1), default=3, show_default=True,
+              help="evaluation episodes per evaluation set (easy, hard)")
+@click.option("--steps", type=click.IntRange(min=0), default=0, help="steps per episode (0: the task's episode length)")
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="key of the start states")
+@click.option("--every", type=click.IntRange(min=1), default=2, show_default=True,
+              help="HTML viewer: keep every this many steps")
+def render(run_dir, episodes, steps, seed, every):
+    """Roll out evaluation episodes from a run's last checkpoint: RUN_DIR/render/trajectories.png (top-down
+    paths over the maze) and, for the ant, RUN_DIR/render/episodes.html (Brax's viewer)."""
+    from ucgr.render import render as run_render
+
+    if not Path(run_dir).is_dir():
+        raise ConfigError(f"no run directory {run_dir}")
+    run_render(Path(run_dir), episodes=episodes, steps=steps, seed=seed, every=every, echo=click.echo)
 
 
 def main(argv=None):

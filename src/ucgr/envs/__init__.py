@@ -11,6 +11,8 @@ from ucgr.envs.base import Task
 _MAZES = {"u": "U", "big": "Big", "hardest": "Hardest"}
 TASKS = {f"pointmaze-{k}": (f"point mass in the {v} maze", GOAL_SPACES) for k, v in _MAZES.items()}
 TASKS["pointmaze-custom"] = ("point mass in your own layout (--maze FILE)", GOAL_SPACES)
+# The Brax ant (ucgr.envs.ant_maze); Brax is imported only when one of these is built.
+TASKS.update({f"antmaze-{k}": (f"Brax ant in the {v} maze (4 m cells)", GOAL_SPACES) for k, v in _MAZES.items()})
 # Navix gridworlds (ucgr.envs.navix_tasks); other sizes (navix-empty-16x16, navix-doorkey-5x5,
 # navix-keycorridor-s6r3, ...) are accepted too: see navix_tasks.names().
 TASKS["navix-empty"] = ("Navix empty 8x8 room: reach the goal tile", GOAL_SPACES)
@@ -49,7 +51,7 @@ def check_task(cfg) -> None:
 
 
 def make(name: str, goal: str = "substate", *, maze: str | None = None, success_radius: float = 0.25,
-         episode_length: int = 0) -> Task:
+         episode_length: int = 0, pipeline: str = "mjx") -> Task:
     """Build a task by name. ``episode_length=0`` keeps the task's own default."""
     from ucgr.config import Config
 
@@ -62,6 +64,11 @@ def make(name: str, goal: str = "substate", *, maze: str | None = None, success_
         layout = load_layout(maze) if variant == "custom" else BUILTIN[variant]
         return make_point_maze(layout, goal=goal, success_radius=success_radius,
                                episode_length=episode_length or None, name=name)
+    if family == "antmaze":
+        from ucgr.envs.ant_maze import make_ant_maze
+
+        return make_ant_maze(BUILTIN[variant], goal=goal, episode_length=episode_length or None,
+                             pipeline=pipeline, name=name)
     if family == "navix":
         from ucgr.envs.navix_tasks import make_navix
 
@@ -71,7 +78,7 @@ def make(name: str, goal: str = "substate", *, maze: str | None = None, success_
 
 def from_config(cfg) -> Task:
     return make(cfg.env, cfg.goal, maze=cfg.maze, success_radius=cfg.success_radius,
-                episode_length=cfg.episode_length)
+                episode_length=cfg.episode_length, pipeline=cfg.pipeline)
 
 
 __all__ = ["Task", "TASKS", "make", "from_config", "check_task"]

@@ -16,7 +16,7 @@ class Pool(NamedTuple):
     scores: jax.Array
 
 
-# Width of the Gaussians drawn around desired goals in the pictures' heatmap (goal units).
+# Width of the Gaussians drawn around desired goals in the pictures' heatmap (maze cells).
 _PICTURE_SIGMA = 0.25
 
 
@@ -32,6 +32,7 @@ def make(cfg, task, learner) -> GoalStrategy:
     def score(state, learner_state, goals):
         # Lower is chosen first: minus the log-density of a mixture around the desired goals.
         d2 = jnp.sum((goals[:, None, :] - state.goals[None]) ** 2, -1)
-        return -jax.nn.logsumexp(-0.5 * d2 / _PICTURE_SIGMA ** 2, axis=1)
+        sigma = _PICTURE_SIGMA * task.cell_size
+        return -jax.nn.logsumexp(-0.5 * d2 / sigma ** 2, axis=1)
 
     return GoalStrategy("crl", init, refresh, score, subset=1)

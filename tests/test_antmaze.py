@@ -1,0 +1,188 @@
+"""AntMaze on Brax: the maze model, the start, the goal maps, the evaluation sets, training, renders.
+
+Compiling the ant is slow on a CPU, so the default run builds one tiny antmaze-u run (module
+fixture) and shares it; every maze and goal space trains in the slow test.
+"""
+
+import json
+
+import numpy as np
+import pytest
+
+pytest.importorskip("brax")
+
+from ucgr import cli  # noqa: E402
+from ucgr.config import ConfigError, Config, validate  # noqa: E402
+from ucgr.envs import ant_maze, make  # noqa: E402
+from ucgr.envs.layouts import BUILTIN  # noqa: E402
+
+MAZES = ("u", "big", "hardest")
+# Tiny training: 4 envs, 20-step episodes, small nets; compiled once per module.
+TINY = dict(method="crl", num_envs=4, unroll_length=4, updates_per_round=2, batch_size=16, hidden=32, layers=2,
+            repr_dim=16, prefill_steps=32, buffer_size=1024, num_evals=1, eval_episodes=2, steps=32 + 2 * 16,
+            episode_length=20, mega_kde_samples=16, mega_pool=16, mega_candidates=4, ucgr_subset=4)
+
+
+@pytest.mark.parametrize("maze", MAZES)
+def test_every_wall_cell_has_a_box_at_its_centre_and_no_free_cell_has_one(maze):
+    import mujoco
+
+    lay = BUILTIN[maze]
+    model = mujoco.MjModel.from_xml_string(ant_maze.maze_xml(lay))
+    boxes = {}
+    for g in range(model.ngeom):
+        if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX:
+            assert model.geom_bodyid[g] == 0, "walls are fixed to the world"
+            boxes[g] = model.geom_pos[g].copy()
+    cell = ant_maze.CELL
+    centres = set()
+    for g, (x, y, z) in boxes.items():
+        i, j = x / cell, y / cell
+        assert i == round(i) and j == round(j), f"box {g} at ({x}, {y}) is not at a cell centre"
+        centres.add((int(round(i)), int(round(j))))
+        np.testing.assert_allclose(model.geom_size[g], [cell / 2, cell / 2, ant_maze.WALL_HEIGHT / 2])
+        assert z == pytest.approx(ant_maze.WALL_HEIGHT / 2)
+    walls = {(i, j) for i in range(lay.height) for j in range(lay.width) if lay.walls[i, j]}
+    assert len(boxes) == len(walls) == len(centres)
+    assert centres == walls
+    assert not centres & set(lay.free_cells)
+
+
+def test_walls_collide_with_torso_and_feet_and_not_with_the_floor():
+    import mujoco
+
+    model = mujoco.MjModel.from_xml_string(ant_maze.maze_xml(BUILTIN["u"]))
+    name = lambda g: mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g)
+    ids = {name(g): g for g in range(model.ngeom)}
+    touch = lambda a, b: bool((model.geom_contype[a] & model.geom_conaffinity[b]) |
+                              (model.geom_contype[b] & model.geom_conaffinity[a]))
+    wall = ids[ant_maze.wall_name(0, 0)]
+    for geom in ("torso_geom",) + ant_maze.FEET:
+        assert touch(wall, ids[geom]), geom
+    for foot in ant_maze.FEET:
+        assert touch(ids["floor"], ids[foot])
+        assert not touch(ids["torso_geom"], ids[foot])
+    assert not touch(wall, ids["floor"])
+
+
+@pytest.fixture(scope="module")
+def u_tasks():
+    return {g: make("antmaze-u", g) for g in ("substate", "full")}
+
+
+def test_task_facts(u_tasks):
+    for g, t in u_tasks.items():
+        assert (t.obs_dim, t.action_dim, t.episode_length, t.cell_size) == (29, 8, 1000, 4.0)
+        np.testing.assert_allclose(t.start_xy, [4.0, 4.0])
+    assert u_tasks["substate"].goal_dim == 2 and u_tasks["full"].goal_dim == 29
+
+
+def test_goal_maps(u_tasks):
+    obs = np.arange(29, dtype=np.float32) * 0.1
+    np.testing.assert_allclose(u_tasks["substate"].goal_of(obs), obs[:2])
+    np.testing.assert_allclose(u_tasks["full"].goal_of(obs), obs)
+    for t in u_tasks.values():
+        g = t.goal_of(obs)
+        np.testing.assert_allclose(t.goal_xy(g), obs[:2])
+        assert bool(t.success(obs, g))
+        near = np.asarray(g).copy()
+        near[0] += 0.49
+        assert bool(t.success(obs, near)) and float(t.distance(obs, near)) == pytest.approx(0.49, abs=1e-5)
+        near[0] += 0.02
+        assert not bool(t.success(obs, near))
+    full = u_tasks["full"]
+    far = np.asarray(full.goal_of(obs)).copy()
+    far[20] += 3.0   # a joint velocity: same x-y, different full state
+    assert bool(full.success(obs, far)) and float(full.full_distance(obs, far)) == pytest.approx(3.0, abs=1e-5)
+
+
+@pytest.mark.parametrize("maze", MAZES)
+def test_evaluation_sets_are_the_layouts_at_4m_cells(maze):
+    lay = BUILTIN[maze]
+    sub, full = make(f"antmaze-{maze}", "substate"), make(f"antmaze-{maze}", "full")
+    standing = np.asarray(sub.brax_sys.init_q, np.float32)
+    for s, cells in (("easy", lay.goal_cells), ("hard", lay.hard)):
+        xy = 4.0 * np.asarray(cells, np.float32)
+        np.testing.assert_allclose(sub.eval_goals[s], xy)
+        f = full.eval_goals[s]
+        assert f.shape == (len(cells), 29)
+        np.testing.assert_allclose(f[:, :2], xy)
+        np.testing.assert_allclose(f[:, 2:15], np.broadcast_to(standing[2:], (len(cells), 13)))
+        np.testing.assert_allclose(f[:, 15:], 0.0)
+    if maze == "u":
+        np.testing.assert_allclose(sub.eval_goals["hard"], [[12, 4], [12, 8], [12, 12]])
+
+
+def test_standing_pose_is_upright():
+    t = make("antmaze-u", "full")
+    q = np.asarray(t.eval_goals["easy"][0][:15])
+    assert 0.2 < q[2] < 1.0
+    np.testing.assert_allclose(q[3:7], [1, 0, 0, 0])
+
+
+def test_unknown_pipeline_is_a_config_error():
+    with pytest.raises(ConfigError, match="pipeline must be one of"):
+        validate(Config(env="antmaze-u", pipeline="warp"))
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    """One tiny antmaze-u substate crl run, trained and rendered once for the tests below."""
+    from ucgr.runner import run
+    from ucgr.render import render
+
+    out = tmp_path_factory.mktemp("antrun")
+    cfg = Config(env="antmaze-u", goal="substate", run_dir=str(out), **TINY)
+    result = run(cfg, progress=False)
+    rendered = render(out, episodes=1, steps=6, every=1, echo=lambda *a: None)
+    return result, rendered
+
+
+def test_reset_is_at_the_start_cell(tiny_run):
+    import jax
+
+    t = make("antmaze-u", "substate")
+    obs = jax.vmap(t.reset)(jax.random.split(jax.random.PRNGKey(0), 8)).obs
+    obs = np.asarray(obs)
+    assert np.all(np.abs(obs[:, :2] - 4.0) <= ant_maze.RESET_NOISE + 1e-6)
+    assert np.all((obs[:, 2] > 0.4) & (obs[:, 2] < 0.7))
+    assert BUILTIN["u"].cell_of(*obs[0, :2], size=4.0) == BUILTIN["u"].start
+
+
+def test_a_few_training_updates_run(tiny_run):
+    result, _ = tiny_run
+    row = result.rows[-1]
+    assert result.env_steps >= 32 + 16
+    for k in ("easy/success", "hard/success", "easy/distance", "train/critic_loss"):
+        assert np.isfinite(row[k]), k
+    assert (result.run_dir / "curriculum" / "eval_001.png").is_file()
+
+
+def test_render_writes_an_html_page_and_a_png(tiny_run):
+    _, rendered = tiny_run
+    html = rendered["html"].read_text()
+    assert "<html" in html.lower() and "{{ system_json_b64 }}" not in html  # the template was filled
+    assert rendered["png"].stat().st_size > 1000
+
+
+def test_render_command_on_a_bad_directory(capsys, tmp_path):
+    with pytest.raises(SystemExit) as e:
+        cli.main(["render", str(tmp_path)])
+    assert e.value.code == 2
+    assert "config.json" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("goal", ("substate", "full"))
+@pytest.mark.parametrize("maze", MAZES)
+@pytest.mark.parametrize("method", ("crl", "ucgr", "mega"))
+def test_training_updates_for_every_maze_goal_space_and_method(tmp_path, maze, goal, method):
+    from ucgr.runner import run
+
+    cfg = Config(env=f"antmaze-{maze}", goal=goal, run_dir=str(tmp_path), **{**TINY, "method": method})
+    result = run(cfg, progress=False)
+    assert np.isfinite(result.rows[-1]["easy/distance"])
+    if goal == "full":
+        assert np.isfinite(result.rows[-1]["easy/full_distance"])
+    saved = json.loads((tmp_path / "config.json").read_text())
+    assert saved["env"] == f"antmaze-{maze}"
