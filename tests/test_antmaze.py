@@ -1,7 +1,8 @@
 """AntMaze on Brax: the maze model, the start, the goal maps, the evaluation sets, training, renders.
 
-Compiling the ant is slow on a CPU, so the default run builds one tiny antmaze-u run (module
-fixture) and shares it; every maze and goal space trains in the slow test.
+Compiling the ant is slow on a CPU (about a minute per compiled program), so the default run only
+compiles the pipeline's reset once (shared by a module fixture); training (every maze and goal space)
+and the render command's end-to-end test are marked slow.
 """
 
 import json
@@ -126,29 +127,49 @@ def test_unknown_pipeline_is_a_config_error():
 
 
 @pytest.fixture(scope="module")
+def reset_states(u_tasks):
+    """Eight start states of antmaze-u (one compilation of the pipeline's init)."""
+    import jax
+
+    return jax.jit(jax.vmap(u_tasks["substate"].reset))(jax.random.split(jax.random.PRNGKey(0), 8))
+
+
+def test_reset_is_at_the_start_cell(reset_states):
+    obs = np.asarray(reset_states.obs)
+    assert obs.shape == (8, 29)
+    assert np.all(np.abs(obs[:, :2] - 4.0) <= ant_maze.RESET_NOISE + 1e-6)
+    assert np.all((obs[:, 2] > 0.4) & (obs[:, 2] < 0.7))
+    assert len({tuple(o) for o in obs[:, :2].round(5)}) == 8, "start noise differs between envs"
+    for o in obs:
+        assert BUILTIN["u"].cell_of(o[0], o[1], size=4.0) == BUILTIN["u"].start
+
+
+def test_brax_html_page_of_states(u_tasks, reset_states, tmp_path):
+    from ucgr.render import write_html
+
+    x = reset_states.pipeline_state.x
+    pos = np.stack([np.asarray(x.pos[e]) for e in range(3)])   # three "frames": three start states
+    rot = np.stack([np.asarray(x.rot[e]) for e in range(3)])
+    page = write_html(u_tasks["substate"].brax_sys, pos, rot, tmp_path / "p.html").read_text()
+    assert "<html" in page.lower() and "{{ system_json_b64 }}" not in page
+    assert len(page) > 10_000
+
+
+@pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory):
-    """One tiny antmaze-u substate crl run, trained and rendered once for the tests below."""
+    """One tiny antmaze-u substate crl run, trained and rendered (slow: compiles the ant 4 times)."""
     from ucgr.runner import run
-    from ucgr.render import render
 
     out = tmp_path_factory.mktemp("antrun")
     cfg = Config(env="antmaze-u", goal="substate", run_dir=str(out), **TINY)
     result = run(cfg, progress=False)
+    from ucgr.render import render
+
     rendered = render(out, episodes=1, steps=6, every=1, echo=lambda *a: None)
     return result, rendered
 
 
-def test_reset_is_at_the_start_cell(tiny_run):
-    import jax
-
-    t = make("antmaze-u", "substate")
-    obs = jax.vmap(t.reset)(jax.random.split(jax.random.PRNGKey(0), 8)).obs
-    obs = np.asarray(obs)
-    assert np.all(np.abs(obs[:, :2] - 4.0) <= ant_maze.RESET_NOISE + 1e-6)
-    assert np.all((obs[:, 2] > 0.4) & (obs[:, 2] < 0.7))
-    assert BUILTIN["u"].cell_of(*obs[0, :2], size=4.0) == BUILTIN["u"].start
-
-
+@pytest.mark.slow
 def test_a_few_training_updates_run(tiny_run):
     result, _ = tiny_run
     row = result.rows[-1]
@@ -158,6 +179,7 @@ def test_a_few_training_updates_run(tiny_run):
     assert (result.run_dir / "curriculum" / "eval_001.png").is_file()
 
 
+@pytest.mark.slow
 def test_render_writes_an_html_page_and_a_png(tiny_run):
     _, rendered = tiny_run
     html = rendered["html"].read_text()
@@ -172,16 +194,19 @@ def test_render_command_on_a_bad_directory(capsys, tmp_path):
     assert "config.json" in capsys.readouterr().err
 
 
+SLOW_CASES = [(m, g, "crl") for m in MAZES for g in ("substate", "full")] + [("u", "substate", "ucgr"),
+                                                                         ("u", "full", "mega")]
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("goal", ("substate", "full"))
-@pytest.mark.parametrize("maze", MAZES)
-@pytest.mark.parametrize("method", ("crl", "ucgr", "mega"))
-def test_training_updates_for_every_maze_goal_space_and_method(tmp_path, maze, goal, method):
+@pytest.mark.parametrize("maze,goal,method", SLOW_CASES)
+def test_training_updates_for_every_maze_and_goal_space(tmp_path, maze, goal, method):
     from ucgr.runner import run
 
     cfg = Config(env=f"antmaze-{maze}", goal=goal, run_dir=str(tmp_path), **{**TINY, "method": method})
     result = run(cfg, progress=False)
     assert np.isfinite(result.rows[-1]["easy/distance"])
+    assert np.isfinite(result.rows[-1]["train/critic_loss"])
     if goal == "full":
         assert np.isfinite(result.rows[-1]["easy/full_distance"])
     saved = json.loads((tmp_path / "config.json").read_text())

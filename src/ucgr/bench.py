@@ -1,4 +1,4 @@
-"""Throughput benchmarks: acting alone, updates alone, full training, vmapped seeds, peak memory.
+"""Throughput benchmarks: random actions, acting alone, updates alone, full training, vmapped seeds, peak memory.
 
 Every figure is the median of ``reps`` timed calls after a warm-up call that compiles; compilation
 time is reported apart. When several methods or seed counts are measured, their repetitions are
@@ -67,6 +67,12 @@ def _cases(cfg: Config, rounds: int, seeds: Sequence[int], parts: bool):
             ls = jax.lax.scan(body, c.learner, jax.random.split(c.key, rounds * cfg.updates_per_round))[0]
             return c._replace(learner=ls, key=jax.random.fold_in(c.key, 1))
 
+        def random_acting(c):
+            def body(c, k):
+                return tr._rollout(c, c.goal, k, random_policy=True), None
+            return jax.lax.scan(body, c, jax.random.split(c.key, rounds))[0]
+
+        cases.append(_Case(f"{cfg.method}/random_acting", jax.jit(random_acting), carry, rounds * cfg.steps_per_round))
         cases.append(_Case(f"{cfg.method}/acting", jax.jit(acting), carry, rounds * cfg.steps_per_round))
         cases.append(_Case(f"{cfg.method}/updates", jax.jit(updates), carry, rounds * cfg.updates_per_round))
         eval_steps = 2 * cfg.eval_episodes * tr.task.episode_length
@@ -114,6 +120,8 @@ def bench(cfg: Config, methods: Sequence[str] | None = None, seeds: Sequence[int
     results["memory"] = peak_memory()
     for m, r in results["methods"].items():
         if "acting" in r:
+            echo(f"{m:5s} random actions {r['random_acting']['per_sec']:>12,.0f} env steps/s "
+                 f"({cfg.num_envs} envs, with auto-reset and buffer inserts)")
             echo(f"{m:5s} acting alone   {r['acting']['per_sec']:>12,.0f} env steps/s")
             echo(f"{m:5s} updates alone  {r['updates']['per_sec']:>12,.1f} updates/s "
                  f"(batch {cfg.batch_size})")

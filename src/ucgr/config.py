@@ -39,7 +39,7 @@ class Config:
     maze: Optional[str] = _s(None, "text file with your own maze layout (pointmaze-custom)")
     success_radius: float = _s(0.25, "point maze: success if x-y within this many cells", lo=0.0, lo_open=True)
     episode_length: int = _s(0, "time limit per episode in steps (0: the task's default)", lo=0)
-    pipeline: str = _s("mjx", "antmaze: Brax physics pipeline", choices=ANT_PIPELINES)
+    pipeline: str = _s("spring", "antmaze: Brax physics pipeline", choices=ANT_PIPELINES)
     # --- run --------------------------------------------------------------------------------
     method: str = _s("ucgr", "goal-selection strategy", choices=METHODS)
     steps: int = _s(1_000_000, "total environment steps (all parallel envs together)", lo=1)

@@ -30,6 +30,9 @@ when a task is built.
 
 from __future__ import annotations
 
+import contextlib
+import io
+import warnings
 import xml.etree.ElementTree as ET
 from typing import Any, NamedTuple, Optional
 
@@ -106,9 +109,14 @@ def load_system(layout: Layout, pipeline: str):
     if pipeline not in PIPELINES:
         raise ValueError(f"pipeline must be one of {PIPELINES}, got {pipeline!r}")
     import mujoco
-    from brax.io import mjcf
 
-    sys = mjcf.loads(maze_xml(layout))
+    # MJX prints "Failed to import warp" on import when the optional Warp backend is absent.
+    with contextlib.redirect_stdout(io.StringIO()):
+        from brax.io import mjcf
+
+    with warnings.catch_warnings():  # "Brax System ... not actively being maintained"
+        warnings.filterwarnings("ignore", message="Brax System", category=UserWarning)
+        sys = mjcf.loads(maze_xml(layout))
     if pipeline in ("spring", "positional"):
         sys = sys.tree_replace({"opt.timestep": 0.005})
     if pipeline == "positional":
@@ -136,7 +144,7 @@ def make_ant_maze(
     layout: Layout,
     goal: str = "substate",
     episode_length: Optional[int] = None,
-    pipeline: str = "mjx",
+    pipeline: str = "spring",
     name: Optional[str] = None,
 ) -> Task:
     """The ant task on ``layout``; see the module docstring."""
