@@ -152,7 +152,18 @@ def test_brax_html_page_of_states(u_tasks, reset_states, tmp_path):
     rot = np.stack([np.asarray(x.rot[e]) for e in range(3)])
     page = write_html(u_tasks["substate"].brax_sys, pos, rot, tmp_path / "p.html").read_text()
     assert "<html" in page.lower() and "{{ system_json_b64 }}" not in page
-    assert len(page) > 10_000
+    assert _frames_in_page(page) == 3
+
+
+def _frames_in_page(page: str) -> int:
+    """Number of frames in the system-and-states JSON that brax.io.html embeds in its page."""
+    import base64
+    import re
+    import zlib
+
+    b64 = re.search(r'var system = "([^"]+)"', page).group(1)
+    d = json.loads(zlib.decompress(base64.b64decode(b64)))
+    return len(d["states"]["x"])
 
 
 @pytest.fixture(scope="module")
@@ -184,6 +195,7 @@ def test_render_writes_an_html_page_and_a_png(tiny_run):
     _, rendered = tiny_run
     html = rendered["html"].read_text()
     assert "<html" in html.lower() and "{{ system_json_b64 }}" not in html  # the template was filled
+    assert _frames_in_page(html) == 2 * 7   # one easy and one hard episode of 6 steps plus the start
     assert rendered["png"].stat().st_size > 1000
 
 
