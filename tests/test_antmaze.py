@@ -223,3 +223,13 @@ def test_training_updates_for_every_maze_and_goal_space(tmp_path, maze, goal, me
         assert np.isfinite(result.rows[-1]["easy/full_distance"])
     saved = json.loads((tmp_path / "config.json").read_text())
     assert saved["env"] == f"antmaze-{maze}"
+
+
+def test_brax_is_imported_only_when_an_ant_task_is_built():
+    import subprocess
+    import sys
+
+    code = ("import sys, ucgr.cli, ucgr.envs; from ucgr.config import Config, validate; "
+            "validate(Config(env='antmaze-hardest', goal='full', pipeline='mjx')); "
+            "assert 'brax' not in sys.modules and 'mujoco' not in sys.modules")
+    subprocess.run([sys.executable, "-c", code], check=True)
