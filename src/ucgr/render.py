@@ -90,7 +90,7 @@ def trajectories_png(task, obs, goals, success, labels, path: Path, title: str =
     from ucgr.plots import _draw_walls
 
     lay, size = task.layout, task.cell_size
-    fig, ax = plt.subplots(figsize=(1.5 + 0.7 * lay.width, 1.0 + 0.7 * lay.height), dpi=100)
+    fig, ax = plt.subplots(figsize=(3.5 + 0.7 * lay.width, 1.0 + 0.7 * lay.height), dpi=100)
     ext = _draw_walls(ax, lay, size)
     colors = plt.cm.tab10(np.arange(obs.shape[1]) % 10)
     gxy = np.asarray(task.goal_xy(np.asarray(goals)))
