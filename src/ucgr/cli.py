@@ -175,9 +175,11 @@ def _int_list(text: str, what: str) -> list[int]:
 @click.option("--rounds", type=click.IntRange(min=1), default=8, show_default=True, help="training rounds per timed call")
 @click.option("--reps", type=click.IntRange(min=1), default=5, show_default=True, help="timed calls (median reported)")
 @click.option("--out", type=click.Path(dir_okay=False), default=None, help="write the figures as JSON here")
+@click.option("--parts/--no-parts", default=True, show_default=True,
+              help="also time random actions, acting, updates and evaluation alone (one compilation each)")
 @config_options
 @click.pass_context
-def bench(ctx, config_file, methods, seed_counts, rounds, reps, out, **kwargs):
+def bench(ctx, config_file, methods, seed_counts, rounds, reps, out, parts, **kwargs):
     """Steps per second: acting alone, updates alone, full training, vmapped seeds; peak memory."""
     cfg = build_config(ctx, kwargs, config_file)
     counts = _int_list(seed_counts, "--seeds")
@@ -189,7 +191,7 @@ def bench(ctx, config_file, methods, seed_counts, rounds, reps, out, **kwargs):
             raise ConfigError(f"--methods: unknown method '{m}'; choose from {', '.join(METHODS)}")
     from ucgr.bench import bench as run_bench
 
-    res = run_bench(cfg, names, counts, rounds, reps, echo=click.echo)
+    res = run_bench(cfg, names, counts, rounds, reps, parts=parts, echo=click.echo)
     if out:
         Path(out).write_text(json.dumps(res, indent=2) + "\n")
         click.echo(f"wrote {out}")
