@@ -181,9 +181,11 @@ def _int_list(text: str, what: str) -> list[int]:
 @click.option("--rounds", type=click.IntRange(min=1), default=8, show_default=True, help="training rounds per timed call")
 @click.option("--reps", type=click.IntRange(min=1), default=5, show_default=True, help="timed calls (median reported)")
 @click.option("--out", type=click.Path(dir_okay=False), default=None, help="write the figures as JSON here")
+@click.option("--parts/--no-parts", default=True, show_default=True,
+              help="also time random actions, acting, updates and evaluation alone (one compilation each)")
 @config_options
 @click.pass_context
-def bench(ctx, config_file, methods, seed_counts, rounds, reps, out, **kwargs):
+def bench(ctx, config_file, methods, seed_counts, rounds, reps, out, parts, **kwargs):
     """Steps per second: acting alone, updates alone, full training, vmapped seeds; peak memory."""
     cfg = build_config(ctx, kwargs, config_file)
     counts = _int_list(seed_counts, "--seeds")
@@ -195,7 +197,7 @@ def bench(ctx, config_file, methods, seed_counts, rounds, reps, out, **kwargs):
             raise ConfigError(f"--methods: unknown method '{m}'; choose from {', '.join(METHODS)}")
     from ucgr.bench import bench as run_bench
 
-    res = run_bench(cfg, names, counts, rounds, reps, echo=click.echo)
+    res = run_bench(cfg, names, counts, rounds, reps, parts=parts, echo=click.echo)
     if out:
         Path(out).write_text(json.dumps(res, indent=2) + "\n")
         click.echo(f"wrote {out}")
@@ -215,6 +217,14 @@ def envs():
 
             click.echo(f"{name:24s} goals: {', '.join(spaces):15s} eval: easy = hard (the same 1 goal: a state "
                        f"that solves the task); episode {navix_tasks.default_episode_length(name)} steps; {desc}")
+        elif name.startswith("antmaze-"):
+            # Building an ant task loads Brax: list it from its layout instead.
+            from ucgr.envs.ant_maze import EPISODE_LENGTH
+            from ucgr.envs.layouts import BUILTIN
+
+            lay = BUILTIN[name.split("-", 1)[1]]
+            click.echo(f"{name:24s} goals: {', '.join(spaces):15s} eval: easy ({len(lay.easy)} goals), hard "
+                       f"({len(lay.hard)} goals); episode {EPISODE_LENGTH} steps; {desc}")
         else:
             t = make(name, spaces[0])
             sets = ", ".join(f"{k} ({len(v)} goals)" for k, v in t.eval_goals.items())
@@ -363,6 +373,24 @@ def sweep(suite, scale, envs_, methods, goals, seeds, sets, config_file, out, jo
             click.echo(f"wrote {p}")
     if failed:
         raise failed
+
+
+@cli.command()
+@click.argument("run_dir", type=click.Path(file_okay=False))
+@click.option("--episodes", type=click.IntRange(min=1), default=3, show_default=True,
+              help="evaluation episodes per evaluation set (easy, hard)")
+@click.option("--steps", type=click.IntRange(min=0), default=0, help="steps per episode (0: the task's episode length)")
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="key of the start states")
+@click.option("--every", type=click.IntRange(min=1), default=2, show_default=True,
+              help="HTML viewer: keep every this many steps")
+def render(run_dir, episodes, steps, seed, every):
+    """Roll out evaluation episodes from a run's last checkpoint: RUN_DIR/render/trajectories.png (top-down
+    paths over the maze) and, for the ant, RUN_DIR/render/episodes.html (Brax's viewer)."""
+    from ucgr.render import render as run_render
+
+    if not Path(run_dir).is_dir():
+        raise ConfigError(f"no run directory {run_dir}")
+    run_render(Path(run_dir), episodes=episodes, steps=steps, seed=seed, every=every, echo=click.echo)
 
 
 def main(argv=None):

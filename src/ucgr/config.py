@@ -19,6 +19,7 @@ ENERGIES = ("l2", "dot")
 EVAL_SETS = ("easy", "hard")
 UCGR_CANDIDATES = ("batch", "buffer")
 NAVIX_OBS = ("onehot", "scaled")
+ANT_PIPELINES = ("mjx", "generalized", "positional", "spring")
 
 
 class ConfigError(ValueError):
@@ -41,6 +42,7 @@ class Config:
     episode_length: int = _s(0, "time limit per episode in steps (0: the task's default)", lo=0)
     navix_obs: str = _s("onehot", "Navix: how the networks see the symbolic grid: each cell's entity, colour and "
                         "state one-hot, or each channel scaled to [0, 1]", choices=NAVIX_OBS)
+    pipeline: str = _s("spring", "antmaze: Brax physics pipeline", choices=ANT_PIPELINES)
     # --- run --------------------------------------------------------------------------------
     method: str = _s("ucgr", "goal-selection strategy", choices=METHODS)
     steps: int = _s(1_000_000, "total environment steps (all parallel envs together)", lo=1)
