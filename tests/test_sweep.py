@@ -287,3 +287,23 @@ def test_smoke_suite_runs_and_draws_its_figure(tmp_path, suite, capsys):
         assert sorted(ln.get_label() for ln in p["ax"].lines) == ["crl", "mega", "ucgr"], p["title"]
     with capsys.disabled():
         print(f"\n{suite} smoke suite: {len(cells)} cells in {wall:.0f}s")
+
+
+def test_a_setting_added_later_counts_as_its_default(tmp_path):
+    """A finished cell whose config.json predates a setting (so lacks its key) still matches."""
+    import json
+
+    from ucgr import sweep as sw
+    from ucgr.config import Config
+
+    cfg = Config(env="pointmaze-u", method="crl")
+    cell = sw.Cell(name="c", cfg=cfg, seeds=[0], eval_sets=("easy",))
+    d = tmp_path / "c"
+    d.mkdir()
+    saved = {**cfg.to_dict(), "seeds": [0]}
+    saved.pop("eval_policy")
+    (d / "config.json").write_text(json.dumps(saved))
+    assert sw._same(cell, d)
+    saved["critic_lr"] = 1.0
+    (d / "config.json").write_text(json.dumps(saved))
+    assert not sw._same(cell, d)

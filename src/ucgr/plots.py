@@ -125,6 +125,11 @@ class CellRun:
         self.path = Path(path)
         cfg = json.loads((self.path / "config.json").read_text()) if (self.path / "config.json").is_file() else {}
         self.seeds = cfg.pop("seeds", None)
+        if cfg:
+            from ucgr.config import Config
+
+            # settings added to ucgr after this run: it ran as their default
+            cfg = {**Config().to_dict(), **cfg}
         self.cfg = cfg
         self.rows = []
         for line in (self.path / "metrics.jsonl").read_text().splitlines():

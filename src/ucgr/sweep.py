@@ -184,7 +184,8 @@ def _same(cell: Cell, d: Path) -> bool:
     if saved is None:
         return False
     want = {**cell.cfg.to_dict(), "run_dir": None}
-    saved = {**saved, "run_dir": None}
+    # A setting added to ucgr after the cell ran is not in its config.json: it ran as the default.
+    saved = {**Config().to_dict(), **saved, "run_dir": None}
     seeds = json.loads((d / "config.json").read_text()).get("seeds")
     return saved == want and seeds == cell.seeds
 
