@@ -2,22 +2,18 @@
 
     python benchmarks/navix_greedy_trace.py RUN_DIR [--steps 40]
 
-Reloads the newest checkpoint of RUN_DIR (seed 0). Use it to tell a critic that ranks the actions
+Reloads the newest checkpoint of RUN_DIR (its first seed). Use it to tell a critic that ranks the actions
 badly from a greedy policy caught in a loop.
 """
 
 import argparse
-import json
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ucgr import checkpoint as ckpt
-from ucgr.config import from_dict
 from ucgr.crl.networks import paired_energy
-from ucgr.train import make_train
+from ucgr.render import load_run
 
 
 def main():
@@ -25,15 +21,8 @@ def main():
     ap.add_argument("run_dir")
     ap.add_argument("--steps", type=int, default=40)
     args = ap.parse_args()
-    d = Path(args.run_dir)
-    raw = json.loads((d / "config.json").read_text())
-    raw.pop("seeds", None)
-    cfg = from_dict(raw)
-    tr = make_train(cfg)
-    like = jax.eval_shape(jax.vmap(tr.init), jax.random.split(jax.random.PRNGKey(0), 1))
-    carry, *_ = ckpt.load_latest(d / "checkpoints", like)
-    ls = jax.tree.map(lambda x: x[0], carry).learner
-    L, task = tr.learner, tr.task
+    tr, carry = load_run(args.run_dir)
+    cfg, ls, L, task = tr.cfg, carry.learner, tr.learner, tr.task
     goal = jnp.asarray(task.eval_goals["easy"][0])
     n = task.action_dim
 

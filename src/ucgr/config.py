@@ -120,6 +120,12 @@ def closest(name: str, options) -> str:
     return f" (did you mean '{match[0]}'?)" if match else ""
 
 
+def with_defaults(saved: dict) -> dict:
+    """A run's saved settings with the ones it predates (added to ucgr later) at their defaults,
+    which is how it ran."""
+    return {**Config().to_dict(), **saved}
+
+
 def from_dict(d: dict) -> Config:
     """Build a Config from a mapping (a config file or keyword arguments); reject unknown keys."""
     kw = {}

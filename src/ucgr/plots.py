@@ -126,10 +126,9 @@ class CellRun:
         cfg = json.loads((self.path / "config.json").read_text()) if (self.path / "config.json").is_file() else {}
         self.seeds = cfg.pop("seeds", None)
         if cfg:
-            from ucgr.config import Config
+            from ucgr.config import with_defaults
 
-            # settings added to ucgr after this run: it ran as their default
-            cfg = {**Config().to_dict(), **cfg}
+            cfg = with_defaults(cfg)
         self.cfg = cfg
         self.rows = []
         for line in (self.path / "metrics.jsonl").read_text().splitlines():

@@ -7,7 +7,6 @@ metrics files (flushed and fsynced, so an interrupted run leaves only whole rows
 
 from __future__ import annotations
 
-import csv
 import datetime as _dt
 import json
 import os
@@ -156,7 +155,8 @@ def run(cfg: Config, seeds: Sequence[int] | None = None, progress: bool = True,
     finite = jax.jit(lambda c: {"parameters": jnp.all(jnp.array([jnp.all(jnp.isfinite(x)) for x in
                                                                  jax.tree.leaves((c.learner.critic, c.learner.actor, c.learner.log_alpha))])),
                                 **{k: jnp.all(jnp.isfinite(v)) for k, v in c.stats.items()}})
-    _check_memory(cfg, jax.eval_shape(init, keys), len(seeds))
+    like = jax.eval_shape(init, keys)   # shapes only: nothing is compiled or allocated
+    _check_memory(cfg, like, len(seeds))
     n_chunks, per_chunk = _chunking(trainer.rounds_per_eval)
     steps_per_chunk = per_chunk * cfg.steps_per_round * len(seeds)
     ckdir = out / "checkpoints"
@@ -165,7 +165,6 @@ def run(cfg: Config, seeds: Sequence[int] | None = None, progress: bool = True,
     result = RunResult(run_dir=out)
     e0, q0 = 0, 0
     if resume:
-        like = jax.eval_shape(init, keys)
         carry, e0, q0, found = ckpt.load_latest(ckdir, like)
         carry = place(carry)
         result.rows = writer.truncate(e0)

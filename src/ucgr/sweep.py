@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Sequence
 
-from ucgr.config import Config, ConfigError, EVAL_SETS, SETTINGS, from_dict, validate
+from ucgr.config import Config, ConfigError, EVAL_SETS, SETTINGS, from_dict, validate, with_defaults
 
 # Settings a sweep controls itself: not allowed in --set.
 _RESERVED = {"method", "env", "goal", "seed", "run_dir"}
@@ -184,8 +184,7 @@ def _same(cell: Cell, d: Path) -> bool:
     if saved is None:
         return False
     want = {**cell.cfg.to_dict(), "run_dir": None}
-    # A setting added to ucgr after the cell ran is not in its config.json: it ran as the default.
-    saved = {**Config().to_dict(), **saved, "run_dir": None}
+    saved = {**with_defaults(saved), "run_dir": None}
     seeds = json.loads((d / "config.json").read_text()).get("seeds")
     return saved == want and seeds == cell.seeds
 

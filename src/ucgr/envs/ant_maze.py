@@ -43,6 +43,7 @@ import numpy as np
 from ucgr.config import ANT_PIPELINES as PIPELINES
 from ucgr.envs.base import Task
 from ucgr.envs.layouts import Layout
+from ucgr.envs.maze_goals import maze_goal_spaces
 
 CELL = 4.0                 # metres per layout cell
 WALL_HEIGHT = 2.0          # metres (box half-height 1.0)
@@ -180,71 +181,22 @@ def make_ant_maze(
         fell = (z < HEALTHY_Z[0]) | (z > HEALTHY_Z[1]) | ~jnp.all(jnp.isfinite(obs))
         return AntState(ps, obs), fell
 
-    def xy_dist(obs, g):
-        return jnp.linalg.norm(obs[..., :2] - g[..., :2], axis=-1)
-
-    def success(obs, g):
-        return xy_dist(obs, g) <= SUCCESS_RADIUS
-
-    def goal_xy(g):
-        return g[..., :2]
-
-    easy_xy = np.array([layout.cell_center(i, j, CELL) for i, j in layout.easy], np.float32)
-    hard_xy = np.array([layout.cell_center(i, j, CELL) for i, j in layout.hard], np.float32)
     standing = np.concatenate([np.asarray(init_q), np.zeros(qd_size, np.float32)]).astype(np.float32)
-
-    def standing_at(xy):
-        out = np.repeat(standing[None], len(xy), 0)
-        out[:, :2] = xy
-        return out
-
-    if goal == "substate":
-        goal_dim = 2
-
-        def goal_of(obs):
-            return obs[..., :2]
-
-        def xy_to_goal(xy):
-            return jnp.asarray(xy, jnp.float32)[..., :2]
-
-        full_distance = None
-        eval_goals = {"easy": easy_xy, "hard": hard_xy}
-    else:
-        goal_dim = OBS_DIM
-        standing_j = jnp.asarray(standing)
-
-        def goal_of(obs):
-            return obs[..., :OBS_DIM]
-
-        def xy_to_goal(xy):
-            xy = jnp.asarray(xy, jnp.float32)[..., :2]
-            return jnp.concatenate([xy, jnp.broadcast_to(standing_j[2:], xy.shape[:-1] + (OBS_DIM - 2,))], -1)
-
-        def full_distance(obs, g):
-            return jnp.linalg.norm(obs[..., :OBS_DIM] - g[..., :OBS_DIM], axis=-1)
-
-        eval_goals = {"easy": standing_at(easy_xy), "hard": standing_at(hard_xy)}
+    goals = maze_goal_spaces(layout, goal, cell=CELL, rest_state=standing, success_radius=SUCCESS_RADIUS)
 
     task = Task(
         name=name if name is not None else "antmaze-" + layout.name,
         goal_space=goal,
         obs_dim=OBS_DIM,
-        goal_dim=goal_dim,
         action_dim=ACTION_DIM,
         discrete=False,
         episode_length=episode_length,
         reset=reset,
         step=step,
-        goal_of=goal_of,
-        success=success,
-        distance=xy_dist,
-        goal_xy=goal_xy,
-        eval_goals=eval_goals,
-        full_distance=full_distance,
+        **goals,
         layout=layout,
         cell_size=CELL,
         start_xy=start_xy,
-        xy_to_goal=xy_to_goal,
         notes=(f"Brax ant, pipeline {pipeline}, dt {DT} s ({n_frames} frames of {float(sys.opt.timestep):g} s), "
                f"cells {CELL:g} m, success radius {SUCCESS_RADIUS} m"),
     )

@@ -704,10 +704,7 @@ def make_navix(name: str, goal: str = "substate", *, layout_seed: int = 0,
         solved = np.asarray(b.solved_obs, np.float32)
 
     eval_set = solved[None].astype(np.float32)
-    features = None
-    if obs_coding == "onehot":
-        def features(x):
-            return onehot_features(x, H, W)
+    features = (lambda x: onehot_features(x, H, W)) if obs_coding == "onehot" else None
     return Task(
         name=name,
         goal_space=goal,

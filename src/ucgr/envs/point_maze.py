@@ -26,6 +26,7 @@ import numpy as np
 
 from ucgr.envs.base import Task
 from ucgr.envs.layouts import Layout
+from ucgr.envs.maze_goals import maze_goal_spaces
 
 MAX_SPEED = 0.2
 DAMPING = 0.9
@@ -116,66 +117,20 @@ def make_point_maze(
         vel = vel.astype(jnp.float32)
         return PointState(pos=pos, vel=vel, obs=_observe(pos, vel)), jnp.bool_(False)
 
-    def xy_dist(obs, g):
-        return jnp.linalg.norm(obs[..., :2] - g[..., :2], axis=-1)
-
-    def success(obs, g):
-        return xy_dist(obs, g) <= success_radius
-
-    def goal_xy(g):
-        return g[..., :2]
-
-    easy_xy = np.array([layout.cell_center(i, j, 1.0) for i, j in layout.easy], np.float32)
-    hard_xy = np.array([layout.cell_center(i, j, 1.0) for i, j in layout.hard], np.float32)
-
-    if goal == "substate":
-        goal_dim = 2
-
-        def goal_of(obs):
-            return obs[..., :2]
-
-        def xy_to_goal(xy):
-            return jnp.asarray(xy, jnp.float32)[..., :2]
-
-        full_distance = None
-        eval_goals = {"easy": easy_xy, "hard": hard_xy}
-    else:
-        goal_dim = 4
-
-        def goal_of(obs):
-            return obs[..., :4]
-
-        def xy_to_goal(xy):
-            xy = jnp.asarray(xy, jnp.float32)[..., :2]
-            return jnp.concatenate([xy, jnp.zeros_like(xy)], axis=-1)
-
-        def full_distance(obs, g):
-            return jnp.linalg.norm(obs[..., :4] - g[..., :4], axis=-1)
-
-        def zero_vel(a):
-            return np.concatenate([a, np.zeros_like(a)], axis=-1).astype(np.float32)
-
-        eval_goals = {"easy": zero_vel(easy_xy), "hard": zero_vel(hard_xy)}
-
+    goals = maze_goal_spaces(layout, goal, cell=1.0, rest_state=np.zeros(4, np.float32),
+                             success_radius=success_radius)
     return Task(
         name=name if name is not None else "pointmaze-" + layout.name,
         goal_space=goal,
         obs_dim=4,
-        goal_dim=goal_dim,
         action_dim=2,
         discrete=False,
         episode_length=episode_length,
         reset=reset,
         step=step,
-        goal_of=goal_of,
-        success=success,
-        distance=xy_dist,
-        goal_xy=goal_xy,
-        eval_goals=eval_goals,
-        full_distance=full_distance,
+        **goals,
         layout=layout,
         start_xy=start_xy,
-        xy_to_goal=xy_to_goal,
         notes=(f"point mass, max speed {MAX_SPEED} cells/step, damping {DAMPING}, "
                f"accel {ACCEL}, success radius {success_radius}"),
     )
