@@ -29,6 +29,19 @@ def test_infonce_by_hand():
     assert float(aux["accuracy"]) == pytest.approx(2 / 3)  # row 2 prefers column 1
 
 
+def test_symmetric_infonce_by_hand():
+    # the mean of the row-wise loss and the column-wise one: column j: lse(L[:, j]) - L[j, j]
+    row = [math.log(sum(math.exp(v) for v in L[i])) - L[i, i] for i in range(3)]
+    col = [math.log(sum(math.exp(L[i, j]) for i in range(3))) - L[j, j] for j in range(3)]
+    loss, aux = losses.infonce_loss(jnp.asarray(L), 0.0, "symmetric")
+    assert float(aux["critic_nce"]) == pytest.approx(0.5 * (np.mean(row) + np.mean(col)), rel=1e-6)
+    assert float(loss) == pytest.approx(float(aux["critic_nce"]), rel=1e-6)
+    # a constant added to one row (a term c(s, a)) leaves the forward loss alone, not the symmetric
+    shifted = jnp.asarray(L).at[0].add(2.0)
+    assert float(losses.infonce_loss(shifted, 0.0)[0]) == pytest.approx(np.mean(row), rel=1e-6)
+    assert float(losses.infonce_loss(shifted, 0.0, "symmetric")[0]) != pytest.approx(float(loss), rel=1e-3)
+
+
 def test_energies_by_hand():
     sa = jnp.array([[1.0, 0.0], [0.0, 2.0]])
     g = jnp.array([[1.0, 1.0], [3.0, 0.0], [0.0, 0.0]])
@@ -73,19 +86,64 @@ def test_tanh_gaussian_log_prob_matches_density():
     assert float(logp[0]) == pytest.approx(expected, rel=1e-4)
 
 
-def test_all_actions_encoder_matches_one_hot_calls():
+@pytest.mark.parametrize("sa_encoder", ["concat", "heads"])
+def test_all_actions_encoder_matches_one_hot_calls(sa_encoder):
     """phi(s, .) of every action at once (the discrete actor's exact expectation) equals A calls
-    of phi(s, one_hot(a)): the split first layer is the Dense layer on [s, a]."""
+    of phi(s, one_hot(a)): the split first layer is the Dense layer on [s, a], and a one-hot picks
+    its action's head."""
     import jax
     import jax.numpy as jnp
     import numpy as np
 
     from ucgr.crl.networks import Critic
 
-    net = Critic((16, 16), 8, obs_dim=5, action_dim=3)
+    net = Critic((16, 16), 8, obs_dim=5, action_dim=3, sa_encoder=sa_encoder)
     obs = jax.random.normal(jax.random.PRNGKey(1), (4, 5))
     params = net.init(jax.random.PRNGKey(0), obs, jnp.zeros((4, 3)), jnp.zeros((4, 2)))
     every = net.apply(params, obs, method=Critic.encode_sa_all)
     for a in range(3):
         one = net.apply(params, obs, jax.nn.one_hot(jnp.full((4,), a), 3), method=Critic.encode_sa)
         np.testing.assert_allclose(np.asarray(every[:, a]), np.asarray(one), rtol=1e-5, atol=1e-6)
+    # and the actions differ: each one's representation depends on the state through its own weights
+    assert float(jnp.abs(every[:, 0] - every[:, 1]).max()) > 1e-3
+
+
+def test_actor_goals_mix_in_other_rows_goals():
+    """actor_random_goals = 0.5 gives the first half of the rows the previous row's positive and
+    leaves the rest alone; a continuous task's default keeps every row's own future."""
+    import jax.numpy as jnp
+    import numpy as np
+
+    from ucgr.config import Config
+    from ucgr.crl.learner import Learner
+    from ucgr.envs import make
+
+    task = make("pointmaze-u")
+    g = jnp.arange(8.0)[:, None] * jnp.ones((8, 2))
+    mixed = Learner(Config(actor_random_goals=0.5), task).actor_goals(g)
+    np.testing.assert_array_equal(np.asarray(mixed[:, 0]), [7, 0, 1, 2, 4, 5, 6, 7])
+    np.testing.assert_array_equal(np.asarray(Learner(Config(), task).actor_goals(g)), np.asarray(g))
+
+
+def test_discrete_actor_target_loss_by_hand_and_alive_when_deterministic():
+    """The cross-entropy to softmax(f/alpha): value by hand, the same minimiser as the expected
+    objective, and a gradient that stays when the policy is one-hot on the wrong action."""
+    import jax
+
+    q = jnp.array([[1.0, 0.0, -1.0]])
+    alpha = 0.5
+    logits = jnp.zeros((1, 3))
+    t = np.exp(np.array([1.0, 0.0, -1.0]) / alpha)
+    t /= t.sum()
+    loss, _ = losses.discrete_actor_loss(q, logits, alpha, "target")
+    assert float(loss) == pytest.approx(-np.sum(t * np.log(1 / 3)), rel=1e-6)
+    # both objectives are minimised at logits = f / alpha (up to a constant): zero gradient there
+    for kind in ("expected", "target"):
+        g = jax.grad(lambda z: losses.discrete_actor_loss(q, z, alpha, kind)[0])(q / alpha)
+        np.testing.assert_allclose(np.asarray(g), 0.0, atol=1e-6)
+    # a saturated policy on the worst action: the expected objective's gradient is exactly 0
+    dead = jnp.array([[-200.0, -200.0, 200.0]])
+    g_exp = jax.grad(lambda z: losses.discrete_actor_loss(q, z, alpha, "expected")[0])(dead)
+    g_tgt = jax.grad(lambda z: losses.discrete_actor_loss(q, z, alpha, "target")[0])(dead)
+    assert float(jnp.abs(g_exp).max()) == 0.0
+    assert float(g_tgt[0, 0]) < -0.5 and float(g_tgt[0, 2]) > 0.5

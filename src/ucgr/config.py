@@ -19,6 +19,7 @@ ENERGIES = ("l2", "dot")
 EVAL_SETS = ("easy", "hard")
 UCGR_CANDIDATES = ("batch", "buffer")
 NAVIX_OBS = ("onehot", "scaled")
+SA_ENCODERS = ("concat", "heads")
 ANT_PIPELINES = ("mjx", "generalized", "positional", "spring")
 
 
@@ -64,12 +65,23 @@ class Config:
     repr_dim: int = _s(64, "representation size of phi(s,a) and psi(g)", lo=1)
     energy: str = _s("l2", "critic energy f = E(phi, psi): negative L2 distance or dot product", choices=ENERGIES)
     layer_norm: bool = _s(False, "layer normalisation in the encoders")
+    sa_encoder: Optional[str] = _s(None, "how phi(s, a) takes the action: concatenated to the state, or one output head "
+                                   "per action on a state trunk (finite actions only; default: concat; discrete: heads)",
+                                   choices=SA_ENCODERS)
     critic_lr: float = _s(3e-4, "critic learning rate", lo=0.0, lo_open=True)
     actor_lr: float = _s(3e-4, "actor learning rate", lo=0.0, lo_open=True)
     alpha_lr: float = _s(3e-4, "entropy-temperature learning rate", lo=0.0, lo_open=True)
     gamma: float = _s(0.99, "discount of the future-goal distribution", lo=0.0, hi=1.0, lo_open=True)
+    infonce: str = _s("forward", "critic loss: InfoNCE over goals per state-action pair (eq. 5), or its average "
+                      "with InfoNCE over state-action pairs per goal", choices=("forward", "symmetric"))
     logsumexp_coef: float = _s(0.1, "coefficient of the squared-logsumexp regulariser", lo=0.0)
     target_entropy: Optional[float] = _s(None, "entropy target (default: -action_dim; discrete: 0.5 log(actions))")
+    actor_random_goals: Optional[float] = _s(None, "fraction of the actor's batch whose goal is another row's positive "
+                                             "(eq. 7 draws goals independently of states) instead of its own future "
+                                             "state (default: 0; discrete: 0.5)", lo=0.0, hi=1.0)
+    discrete_actor: str = _s("expected", "discrete actor objective: E_pi[-f] - alpha H summed over the actions, or the "
+                             "cross-entropy to its minimiser softmax(f/alpha) (same optimum; its gradient does not "
+                             "vanish at a deterministic policy)", choices=("expected", "target"))
     explore_eps: Optional[float] = _s(None, "training actions: probability of a uniformly random action instead of "
                                       "the policy's (default: 0; discrete: 0.1)", lo=0.0, hi=1.0)
     alpha_init: Optional[float] = _s(None, "initial entropy temperature (default: 1.0; discrete: 0.05)", lo=0.0, lo_open=True)

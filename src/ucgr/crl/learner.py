@@ -36,9 +36,12 @@ class Learner:
         self.discrete = task.discrete
         # obs_dim here is what the networks see (a task may code its observation, e.g. one-hot)
         net_obs_dim = self._obs_in(jnp.zeros((1, task.obs_dim))).shape[-1]
-        self.critic_net = Critic(hidden, cfg.repr_dim, net_obs_dim, task.action_dim, cfg.layer_norm)
+        self.sa_encoder = cfg.sa_encoder or ("heads" if task.discrete else "concat")
+        self.critic_net = Critic(hidden, cfg.repr_dim, net_obs_dim, task.action_dim, cfg.layer_norm, self.sa_encoder)
         self.actor_net = (CategoricalActor(hidden, task.action_dim) if task.discrete
                           else GaussianActor(hidden, task.action_dim))
+        self.actor_random_goals = (cfg.actor_random_goals if cfg.actor_random_goals is not None
+                                   else (0.5 if task.discrete else 0.0))
         self.critic_tx = optax.adam(cfg.critic_lr)
         self.actor_tx = optax.adam(cfg.actor_lr)
         self.alpha_tx = optax.adam(cfg.alpha_lr)
@@ -92,21 +95,34 @@ class Learner:
         sa = self.encode_sa(critic, batch.obs, batch.action)
         g = self.encode_g(critic, batch.goal)
         logits = energy(sa, g, self.cfg.energy)
-        loss, aux = losses.infonce_loss(logits, self.cfg.logsumexp_coef)
+        loss, aux = losses.infonce_loss(logits, self.cfg.logsumexp_coef, self.cfg.infonce)
         aux["sa_repr"] = sa
         return loss, aux
 
     # --- actor ------------------------------------------------------------------------------
+    def actor_goals(self, goal):
+        """The actor's goals: eq. 7 draws them independently of the states, p(s) p(g), while a
+        batch's positive is its own state's future. The first ``actor_random_goals`` fraction of
+        rows takes the previous row's positive (rows are independent draws, so that is a draw
+        from the goal marginal), as the original CRL code's ``random_goals``. Measured on a
+        gridworld: with own futures only, a state where the agent got stuck is trained almost only
+        towards itself, and the actor kept a no-op there that the critic already ranked last."""
+        n = int(round(self.actor_random_goals * goal.shape[0]))
+        if n == 0:
+            return goal
+        return goal.at[:n].set(jnp.roll(goal, 1, axis=0)[:n])
+
     def actor_loss(self, actor, critic, log_alpha, batch: Batch, key):
         alpha = jnp.exp(log_alpha)
-        g_repr = self.encode_g(critic, batch.goal)
+        goal = self.actor_goals(batch.goal)
+        g_repr = self.encode_g(critic, goal)
         if self.discrete:
-            logits_pi = self.policy_out(actor, batch.obs, batch.goal)
+            logits_pi = self.policy_out(actor, batch.obs, goal)
             sa_all = self.critic_net.apply(critic, self._obs_in(batch.obs), method=Critic.encode_sa_all)
             q_all = paired_energy(sa_all, g_repr[:, None, :], self.cfg.energy)   # (K, A)
-            loss, entropy = losses.discrete_actor_loss(q_all, logits_pi, alpha)
+            loss, entropy = losses.discrete_actor_loss(q_all, logits_pi, alpha, self.cfg.discrete_actor)
         else:
-            mean, log_std = self.policy_out(actor, batch.obs, batch.goal)
+            mean, log_std = self.policy_out(actor, batch.obs, goal)
             action, logp = gaussian_sample(mean, log_std, key)
             q = paired_energy(self.encode_sa_raw(critic, batch.obs, action), g_repr, self.cfg.energy)
             loss = losses.continuous_actor_loss(q, logp, alpha)

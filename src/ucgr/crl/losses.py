@@ -11,20 +11,30 @@ import jax
 import jax.numpy as jnp
 
 
-def infonce_loss(logits, logsumexp_coef):
+def infonce_loss(logits, logsumexp_coef, direction: str = "forward"):
     """logits[i, j] = f(s_i, a_i, g_j+); the diagonal holds the positives.
+
+    ``direction``: "forward" is eq. 5, a softmax over goals for each state-action row. It fixes f
+    only up to a term c(s, a) (the regulariser pins it softly), and c(s, a) shifts the actions'
+    ranking. "symmetric" averages it with the softmax over state-action pairs for each goal
+    column, which leaves only a constant free.
 
     Returns (loss, aux). aux keeps the logits' column logsumexps: UCGR's MinLSE scores of the
     batch's positive goals, so goal selection needs no second forward pass.
     """
     row_lse = jax.nn.logsumexp(logits, axis=1)
-    nce = jnp.mean(row_lse - jnp.diag(logits))
+    diag = jnp.diag(logits)
+    nce = jnp.mean(row_lse - diag)
+    if direction == "symmetric":
+        nce = 0.5 * (nce + jnp.mean(jax.nn.logsumexp(logits, axis=0) - diag))
+    elif direction != "forward":
+        raise ValueError(f"unknown InfoNCE direction {direction}")
     reg = logsumexp_coef * jnp.mean(row_lse ** 2)
     k = logits.shape[0]
     aux = {
         "critic_nce": nce,
         "critic_reg": reg,
-        "logits_pos": jnp.mean(jnp.diag(logits)),
+        "logits_pos": jnp.mean(diag),
         "logits_neg": (jnp.sum(logits) - jnp.trace(logits)) / (k * (k - 1)),
         "accuracy": jnp.mean(jnp.argmax(logits, axis=1) == jnp.arange(k)),
         "column_lse": jax.nn.logsumexp(logits, axis=0),
@@ -37,16 +47,29 @@ def continuous_actor_loss(q, logp, alpha):
     return jnp.mean(alpha * logp - q)
 
 
-def discrete_actor_loss(q_all, logits_pi, alpha):
-    """Exact expectation over a finite action set.
+def discrete_actor_loss(q_all, logits_pi, alpha, kind: str = "expected"):
+    """Exact over a finite action set.
 
     q_all: (K, A) critic values of every action; logits_pi: (K, A) policy logits.
+    ``kind="expected"``: E_pi[-f] - alpha H(pi), the expectation and entropy summed over actions.
+    ``kind="target"``: the cross-entropy from the closed-form minimiser of that objective,
+    softmax(f / alpha), to pi. Same minimiser; but the expected objective's gradient,
+    pi (E_pi[f] - f), is exactly zero once pi is one-hot in float32, and a policy the critic has
+    since overtaken never recovers (measured on navix-empty: entropy 0.0 and actor gradient norm
+    0.0 from 55k steps on, stuck on an action the critic ranked fourth), while the cross-entropy's
+    gradient, pi - softmax(f / alpha), is not.
     Returns (loss, entropy per row).
     """
     logp = jax.nn.log_softmax(logits_pi, -1)
     p = jnp.exp(logp)
     entropy = -jnp.sum(p * logp, -1)
-    loss = jnp.mean(jnp.sum(p * (-q_all), -1) - alpha * entropy)
+    if kind == "expected":
+        loss = jnp.mean(jnp.sum(p * (-q_all), -1) - alpha * entropy)
+    elif kind == "target":
+        target = jax.lax.stop_gradient(jax.nn.softmax(q_all / alpha, -1))
+        loss = jnp.mean(-jnp.sum(target * logp, -1))
+    else:
+        raise ValueError(f"unknown discrete actor loss {kind}")
     return loss, entropy
 
 

@@ -68,6 +68,38 @@ class SAEncoder(nn.Module):
         return self._tail(self.state_in(obs)[:, None, :] + ha[None, :, :])
 
 
+class HeadsEncoder(nn.Module):
+    """phi(s, a) for a finite action set: an MLP trunk on s and one linear head per action,
+    phi(s, a) = W_a h(s) + b_a (the layout of a DQN's output layer, with a vector per action).
+
+    In :class:`SAEncoder` the action enters as one additive input among many, and a critic trained
+    on a gridworld learned mostly the action's average effect (one action ranked first in every
+    state); here every action reads the whole state representation through its own weights."""
+    hidden: Sequence[int]
+    out: int
+    action_dim: int
+    layer_norm: bool = False
+
+    def setup(self):
+        self.trunk = [nn.Dense(h, kernel_init=nn.initializers.lecun_uniform()) for h in self.hidden]
+        self.norms = [nn.LayerNorm() for _ in self.hidden] if self.layer_norm else []
+        self.head = nn.Dense(self.action_dim * self.out, kernel_init=nn.initializers.lecun_uniform())
+
+    def all_actions(self, obs):
+        """phi(s, a) for every action: (K, obs_dim) -> (K, A, out)."""
+        h = obs
+        for i, layer in enumerate(self.trunk):
+            h = layer(h)
+            if self.layer_norm:
+                h = self.norms[i](h)
+            h = nn.swish(h)
+        return self.head(h).reshape(obs.shape[:-1] + (self.action_dim, self.out))
+
+    def __call__(self, obs, action):
+        """``action`` one-hot (or any weights over actions): the matching mix of the heads."""
+        return jnp.einsum("...a,...ad->...d", action, self.all_actions(obs))
+
+
 class Critic(nn.Module):
     """Two encoders; the critic is energy(phi(s, a), psi(g)). Kept in one module so one
     parameter tree and one optimiser serve both, as in the CRL papers."""
@@ -76,9 +108,13 @@ class Critic(nn.Module):
     obs_dim: int
     action_dim: int
     layer_norm: bool = False
+    sa_encoder: str = "concat"   # "concat" (SAEncoder) or "heads" (HeadsEncoder, finite actions only)
 
     def setup(self):
-        self.phi = SAEncoder(self.hidden, self.repr_dim, self.obs_dim, self.action_dim, self.layer_norm)
+        if self.sa_encoder == "heads":
+            self.phi = HeadsEncoder(self.hidden, self.repr_dim, self.action_dim, self.layer_norm)
+        else:
+            self.phi = SAEncoder(self.hidden, self.repr_dim, self.obs_dim, self.action_dim, self.layer_norm)
         self.psi = MLP(self.hidden, self.repr_dim, self.layer_norm)
 
     def __call__(self, obs, action, goal):
