@@ -307,3 +307,26 @@ def test_a_setting_added_later_counts_as_its_default(tmp_path):
     saved["critic_lr"] = 1.0
     (d / "config.json").write_text(json.dumps(saved))
     assert not sw._same(cell, d)
+
+
+def test_a_navix_run_before_the_action_heads_is_not_taken_for_a_new_one(tmp_path):
+    """A Navix cell saved before --sa-encoder and --actor-random-goals existed trained with the
+    concatenating encoder and no random actor goals: it is not a finished cell of today's defaults,
+    and it loads as what it was. A point-maze one, whose behaviour did not change, still matches."""
+    import json
+
+    from ucgr import sweep as sw
+    from ucgr.config import Config, saved_config
+
+    for env, same in (("navix-empty", False), ("pointmaze-u", True)):
+        cfg = Config(env=env, method="crl")
+        cell = sw.Cell(name=env, cfg=cfg, seeds=[0], eval_sets=("easy",))
+        d = tmp_path / env
+        d.mkdir()
+        saved = {**cfg.to_dict(), "seeds": [0]}
+        saved.pop("sa_encoder")
+        saved.pop("actor_random_goals")
+        (d / "config.json").write_text(json.dumps(saved))
+        assert sw._same(cell, d) is same, env
+        old = saved_config(saved)
+        assert (old.sa_encoder, old.actor_random_goals) == (("concat", 0.0) if env.startswith("navix") else (None, None))

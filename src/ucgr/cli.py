@@ -13,7 +13,7 @@ from pathlib import Path
 
 import click
 
-from ucgr.config import Config, ConfigError, SETTINGS, closest, from_dict, validate
+from ucgr.config import Config, ConfigError, SETTINGS, closest, from_dict, saved_config, validate
 
 
 def _flag_type(f):
@@ -92,7 +92,7 @@ def resume_config(ctx, kwargs, config_file, run_dir, allow_change):
         raise ConfigError(f"cannot resume: no config.json in {run_dir}")
     saved = json.loads(saved_path.read_text())
     seeds = saved.pop("seeds", [saved.get("seed", 0)])
-    base = from_dict(saved)
+    base = saved_config(saved)
     asked = build_config(ctx, kwargs, config_file).to_dict() if (config_file or any(
         ctx.get_parameter_source(k) == click.core.ParameterSource.COMMANDLINE for k in kwargs)) else base.to_dict()
     allowed = {a.strip().replace("-", "_") for a in allow_change.split(",") if a.strip()}

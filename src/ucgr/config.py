@@ -132,10 +132,23 @@ def closest(name: str, options) -> str:
     return f" (did you mean '{match[0]}'?)" if match else ""
 
 
+# Settings whose default for discrete (Navix) tasks changed what a run does when they were added:
+# a saved Navix run that predates one of them ran with this value, not with today's default.
+PREDATED_DISCRETE = {"sa_encoder": "concat", "actor_random_goals": 0.0}
+
+
 def with_defaults(saved: dict) -> dict:
-    """A run's saved settings with the ones it predates (added to ucgr later) at their defaults,
-    which is how it ran."""
-    return {**Config().to_dict(), **saved}
+    """A run's saved settings with the ones it predates (added to ucgr later) at the value it ran
+    with: their defaults, except ``PREDATED_DISCRETE`` for Navix runs."""
+    out = {**Config().to_dict(), **saved}
+    if str(saved.get("env", "")).startswith("navix"):
+        out.update({k: v for k, v in PREDATED_DISCRETE.items() if k not in saved})
+    return out
+
+
+def saved_config(saved: dict) -> Config:
+    """The Config of a run directory's ``config.json`` contents (its ``seeds`` entry left out)."""
+    return from_dict({k: v for k, v in with_defaults(saved).items() if k != "seeds"})
 
 
 def from_dict(d: dict) -> Config:

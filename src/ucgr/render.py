@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ucgr.config import ConfigError, from_dict
+from ucgr.config import ConfigError, saved_config
 
 
 class _Frame(NamedTuple):
@@ -37,7 +37,7 @@ def load_run(run_dir: Path):
         raise ConfigError(f"no config.json in {run_dir}: not a run directory")
     saved = json.loads(path.read_text())
     seeds = saved.pop("seeds", [saved.get("seed", 0)])
-    trainer = make_train(from_dict(saved))
+    trainer = make_train(saved_config(saved))
     keys = jax.vmap(jax.random.PRNGKey)(np.asarray(seeds, np.uint32))
     like = jax.eval_shape(jax.vmap(trainer.init), keys)
     carry, _, _, _ = ckpt.load_latest(run_dir / "checkpoints", like)
