@@ -13,7 +13,7 @@ from pathlib import Path
 
 import click
 
-from ucgr.config import Config, ConfigError, SETTINGS, closest, from_dict, saved_config, validate
+from ucgr.config import Config, ConfigError, SETTINGS, closest, from_dict, read_run, saved_config, validate
 
 
 def _flag_type(f):
@@ -87,11 +87,10 @@ def build_config(ctx: click.Context, kwargs: dict, config_file: str | None) -> C
 def resume_config(ctx, kwargs, config_file, run_dir, allow_change):
     """The saved configuration of ``run_dir``, with only the settings named in ``allow_change``
     allowed to differ from what the user typed now."""
-    saved_path = Path(run_dir) / "config.json"
-    if not saved_path.is_file():
+    got = read_run(run_dir)
+    if got is None:
         raise ConfigError(f"cannot resume: no config.json in {run_dir}")
-    saved = json.loads(saved_path.read_text())
-    seeds = saved.pop("seeds", [saved.get("seed", 0)])
+    saved, seeds = got
     base = saved_config(saved)
     asked = build_config(ctx, kwargs, config_file).to_dict() if (config_file or any(
         ctx.get_parameter_source(k) == click.core.ParameterSource.COMMANDLINE for k in kwargs)) else base.to_dict()

@@ -132,6 +132,22 @@ def closest(name: str, options) -> str:
     return f" (did you mean '{match[0]}'?)" if match else ""
 
 
+# Settings whose default (None) depends on the task's action space: (continuous, discrete).
+ACTION_SPACE_DEFAULTS = {
+    "sa_encoder": ("concat", "heads"),
+    "actor_random_goals": (0.0, 0.5),
+    "explore_eps": (0.0, 0.1),
+    "alpha_init": (1.0, 0.05),
+}
+
+
+def for_actions(cfg: "Config", name: str, discrete: bool):
+    """The value of setting ``name`` for a task with discrete or continuous actions: the one set,
+    else ``ACTION_SPACE_DEFAULTS``."""
+    v = getattr(cfg, name)
+    return v if v is not None else ACTION_SPACE_DEFAULTS[name][int(bool(discrete))]
+
+
 # Settings whose default for discrete (Navix) tasks changed what a run does when they were added:
 # a saved Navix run that predates one of them ran with this value, not with today's default.
 PREDATED_DISCRETE = {"sa_encoder": "concat", "actor_random_goals": 0.0}
@@ -149,6 +165,19 @@ def with_defaults(saved: dict) -> dict:
 def saved_config(saved: dict) -> Config:
     """The Config of a run directory's ``config.json`` contents (its ``seeds`` entry left out)."""
     return from_dict({k: v for k, v in with_defaults(saved).items() if k != "seeds"})
+
+
+def read_run(run_dir) -> tuple[dict, list] | None:
+    """A run directory's saved settings (``config.json`` without its ``seeds`` entry) and its seeds;
+    None where there is no ``config.json``."""
+    from pathlib import Path
+
+    p = Path(run_dir) / "config.json"
+    if not p.is_file():
+        return None
+    saved = json.loads(p.read_text())
+    seeds = saved.pop("seeds", [saved.get("seed", 0)])
+    return saved, seeds
 
 
 def from_dict(d: dict) -> Config:

@@ -11,7 +11,6 @@ Reloads the newest checkpoint of a run, rolls out a few evaluation episodes per 
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import NamedTuple
 
@@ -19,7 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ucgr.config import ConfigError, saved_config
+from ucgr.config import ConfigError, read_run, saved_config
 
 
 class _Frame(NamedTuple):
@@ -32,11 +31,10 @@ def load_run(run_dir: Path):
     from ucgr.train import make_train
 
     run_dir = Path(run_dir)
-    path = run_dir / "config.json"
-    if not path.is_file():
+    got = read_run(run_dir)
+    if got is None:
         raise ConfigError(f"no config.json in {run_dir}: not a run directory")
-    saved = json.loads(path.read_text())
-    seeds = saved.pop("seeds", [saved.get("seed", 0)])
+    saved, seeds = got
     trainer = make_train(saved_config(saved))
     keys = jax.vmap(jax.random.PRNGKey)(np.asarray(seeds, np.uint32))
     like = jax.eval_shape(jax.vmap(trainer.init), keys)

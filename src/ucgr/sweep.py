@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Sequence
 
-from ucgr.config import Config, ConfigError, EVAL_SETS, SETTINGS, from_dict, validate, with_defaults
+from ucgr.config import Config, ConfigError, EVAL_SETS, SETTINGS, from_dict, read_run, validate, with_defaults
 
 # Settings a sweep controls itself: not allowed in --set.
 _RESERVED = {"method", "env", "goal", "seed", "run_dir"}
@@ -170,23 +170,13 @@ def cell_state(d: Path, cell: Cell) -> str:
     return "stale" if d.exists() else "new"
 
 
-def _saved_config(d: Path) -> dict | None:
-    p = d / "config.json"
-    if not p.is_file():
-        return None
-    saved = json.loads(p.read_text())
-    saved.pop("seeds", None)
-    return saved
-
-
 def _same(cell: Cell, d: Path) -> bool:
-    saved = _saved_config(d)
-    if saved is None:
+    got = read_run(d)
+    if got is None:
         return False
+    saved, seeds = got
     want = {**cell.cfg.to_dict(), "run_dir": None}
-    saved = {**with_defaults(saved), "run_dir": None}
-    seeds = json.loads((d / "config.json").read_text()).get("seeds")
-    return saved == want and seeds == cell.seeds
+    return {**with_defaults(saved), "run_dir": None} == want and seeds == cell.seeds
 
 
 @contextlib.contextmanager

@@ -23,7 +23,7 @@ import numpy as np
 
 from ucgr import envs
 from ucgr import evaluate as evaluation
-from ucgr.config import Config, validate
+from ucgr.config import Config, for_actions, validate
 from ucgr.crl import buffer as replay
 from ucgr.crl.learner import Learner, LearnerState
 from ucgr.goals import base as goals_base
@@ -69,7 +69,7 @@ class Trainer:
         self.strategy = goals_base.make(cfg, task, self.learner)
         # A categorical policy collapses in states it rarely leaves (a corner facing a wall in a
         # gridworld) and then never tries the way out; a little uniform exploration keeps data there.
-        self.explore_eps = cfg.explore_eps if cfg.explore_eps is not None else (0.1 if task.discrete else 0.0)
+        self.explore_eps = for_actions(cfg, "explore_eps", task.discrete)
         self.cap = replay.capacity_steps(cfg.buffer_size, cfg.num_envs, cfg.unroll_length)
         self.rounds_per_eval = cfg.rounds_per_eval
         self.total_rounds = self.rounds_per_eval * cfg.num_evals

@@ -13,6 +13,7 @@ import jax
 import jax.numpy as jnp
 import optax
 
+from ucgr.config import for_actions
 from ucgr.crl import losses
 from ucgr.crl.buffer import Batch
 from ucgr.crl.networks import CategoricalActor, Critic, GaussianActor, energy, gaussian_sample, paired_energy
@@ -36,18 +37,17 @@ class Learner:
         self.discrete = task.discrete
         # obs_dim here is what the networks see (a task may code its observation, e.g. one-hot)
         net_obs_dim = self._obs_in(jnp.zeros((1, task.obs_dim))).shape[-1]
-        self.sa_encoder = cfg.sa_encoder or ("heads" if task.discrete else "concat")
+        self.sa_encoder = for_actions(cfg, "sa_encoder", task.discrete)
         self.critic_net = Critic(hidden, cfg.repr_dim, net_obs_dim, task.action_dim, cfg.layer_norm, self.sa_encoder)
         self.actor_net = (CategoricalActor(hidden, task.action_dim) if task.discrete
                           else GaussianActor(hidden, task.action_dim))
-        self.actor_random_goals = (cfg.actor_random_goals if cfg.actor_random_goals is not None
-                                   else (0.5 if task.discrete else 0.0))
+        self.actor_random_goals = for_actions(cfg, "actor_random_goals", task.discrete)
         self.critic_tx = optax.adam(cfg.critic_lr)
         self.actor_tx = optax.adam(cfg.actor_lr)
         self.alpha_tx = optax.adam(cfg.alpha_lr)
         # A categorical policy's critic gaps are small next to SAC's usual start alpha = 1, which keeps
         # it uniform for a long time; discrete tasks start cooler (measured on navix-empty).
-        self.alpha_init = cfg.alpha_init if cfg.alpha_init is not None else (0.05 if task.discrete else 1.0)
+        self.alpha_init = for_actions(cfg, "alpha_init", task.discrete)
         if cfg.target_entropy is not None:
             self.target_entropy = cfg.target_entropy
         elif task.discrete:

@@ -23,10 +23,11 @@ def infonce_loss(logits, logsumexp_coef, direction: str = "forward"):
     batch's positive goals, so goal selection needs no second forward pass.
     """
     row_lse = jax.nn.logsumexp(logits, axis=1)
+    col_lse = jax.nn.logsumexp(logits, axis=0)
     diag = jnp.diag(logits)
     nce = jnp.mean(row_lse - diag)
     if direction == "symmetric":
-        nce = 0.5 * (nce + jnp.mean(jax.nn.logsumexp(logits, axis=0) - diag))
+        nce = 0.5 * (nce + jnp.mean(col_lse - diag))
     elif direction != "forward":
         raise ValueError(f"unknown InfoNCE direction {direction}")
     reg = logsumexp_coef * jnp.mean(row_lse ** 2)
@@ -37,7 +38,7 @@ def infonce_loss(logits, logsumexp_coef, direction: str = "forward"):
         "logits_pos": jnp.mean(diag),
         "logits_neg": (jnp.sum(logits) - jnp.trace(logits)) / (k * (k - 1)),
         "accuracy": jnp.mean(jnp.argmax(logits, axis=1) == jnp.arange(k)),
-        "column_lse": jax.nn.logsumexp(logits, axis=0),
+        "column_lse": col_lse,
     }
     return nce + reg, aux
 

@@ -48,7 +48,7 @@ def check_task(cfg) -> None:
             raise ConfigError(f"bad maze {cfg.maze}: {e}") from None
     elif cfg.maze:
         raise ConfigError(f"--maze is only for pointmaze-custom (got env {cfg.env})")
-    if getattr(cfg, "sa_encoder", None) == "heads" and not _navix_known(cfg.env):
+    if cfg.sa_encoder == "heads" and not _navix_known(cfg.env):
         raise ConfigError(f"--sa-encoder heads needs a finite action set; {cfg.env} has continuous actions")
 
 
