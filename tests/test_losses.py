@@ -147,3 +147,23 @@ def test_discrete_actor_target_loss_by_hand_and_alive_when_deterministic():
     g_tgt = jax.grad(lambda z: losses.discrete_actor_loss(q, z, alpha, "target")[0])(dead)
     assert float(jnp.abs(g_exp).max()) == 0.0
     assert float(g_tgt[0, 0]) < -0.5 and float(g_tgt[0, 2]) > 0.5
+
+
+def test_actor_logit_cap_bounds_logits_and_keeps_parameters():
+    """--actor-logit-cap: logits are cap * tanh(l / cap) of the uncapped actor's (same parameter
+    tree, so a seed gives the same network), never beyond +-cap, so that no action's probability
+    falls below exp(-2 cap) / A however far the raw logits grow."""
+    import jax
+
+    from ucgr.crl.networks import CategoricalActor
+
+    obs, goal = jnp.ones((4, 6)) * 50.0, jnp.ones((4, 2))
+    plain, capped = CategoricalActor((8,), 3), CategoricalActor((8,), 3, logit_cap=2.0)
+    params = plain.init(jax.random.PRNGKey(0), obs, goal)
+    assert jax.tree.structure(params) == jax.tree.structure(capped.init(jax.random.PRNGKey(0), obs, goal))
+    raw, out = plain.apply(params, obs, goal), capped.apply(params, obs, goal)
+    np.testing.assert_allclose(np.asarray(out), 2.0 * np.tanh(np.asarray(raw) / 2.0), rtol=1e-6)
+    assert float(jnp.abs(out).max()) <= 2.0
+    # the floor on every action's probability: exp(-2 cap) / A at worst
+    p = jax.nn.softmax(capped.apply(params, obs * 100.0, goal))
+    assert float(p.min()) >= np.exp(-4.0) / 3 * 0.99

@@ -260,3 +260,18 @@ def test_onehot_features_of_the_empty_start(tasks):
     assert task.goal_features is None                          # substate goals go in as they are
     scaled = envs.make("navix-empty", "substate", navix_obs="scaled")
     assert scaled.obs_features is None
+
+
+def test_player_features_hand_checked():
+    """``--navix-obs onehot+player``: the grid's one-hot view followed by the player's row, column
+    and direction one-hot, decoded from the grid. Empty 8x8 starts at (1, 1) facing east; after
+    F, F, R the player is at (1, 3) facing south."""
+    task = envs.make("navix-empty", "substate", navix_obs="onehot+player")
+    s = task.reset(jax.random.PRNGKey(0))
+    f = np.asarray(task.obs_features(s.obs))
+    assert f.shape == (8 * 8 * 21 + 8 + 8 + 4,)
+    np.testing.assert_array_equal(f[:8 * 8 * 21], np.asarray(nt.onehot_features(s.obs, 8, 8)))
+    assert list(np.nonzero(f[8 * 8 * 21:])[0]) == [1, 8 + 1, 16 + 0]
+    for a in (F, F, R):
+        s = task.step(s, jnp.asarray(a))[0]
+    assert list(np.nonzero(np.asarray(task.obs_features(s.obs))[8 * 8 * 21:])[0]) == [1, 8 + 3, 16 + 1]

@@ -50,6 +50,7 @@ def _cases(cfg: Config, rounds: int, seeds: Sequence[int], parts: bool):
     from ucgr.train import make_train
 
     tr = make_train(cfg)
+    cfg = tr.cfg   # with the action space's defaults filled in
     cases = []
     t0 = time.perf_counter()
     carry = jax.block_until_ready(jax.jit(tr.init)(jax.random.PRNGKey(0)))

@@ -18,7 +18,7 @@ GOAL_SPACES = ("substate", "full")
 ENERGIES = ("l2", "dot")
 EVAL_SETS = ("easy", "hard")
 UCGR_CANDIDATES = ("batch", "buffer")
-NAVIX_OBS = ("onehot", "scaled")
+NAVIX_OBS = ("onehot", "onehot+player", "scaled")
 SA_ENCODERS = ("concat", "heads")
 ANT_PIPELINES = ("mjx", "generalized", "positional", "spring")
 
@@ -42,7 +42,8 @@ class Config:
     success_radius: float = _s(0.25, "point maze: success if x-y within this many cells", lo=0.0, lo_open=True)
     episode_length: int = _s(0, "time limit per episode in steps (0: the task's default)", lo=0)
     navix_obs: str = _s("onehot", "Navix: how the networks see the symbolic grid: each cell's entity, colour and "
-                        "state one-hot, or each channel scaled to [0, 1]", choices=NAVIX_OBS)
+                        "state one-hot (with +player: also the player's row, column and direction one-hot), "
+                        "or each channel scaled to [0, 1]", choices=NAVIX_OBS)
     pipeline: str = _s("spring", "antmaze: Brax physics pipeline", choices=ANT_PIPELINES)
     # --- run --------------------------------------------------------------------------------
     method: str = _s("ucgr", "goal-selection strategy", choices=METHODS)
@@ -60,7 +61,7 @@ class Config:
     desired: str = _s("easy", "crl: the evaluation set it trains on", choices=EVAL_SETS)
     # --- contrastive RL ---------------------------------------------------------------------
     batch_size: int = _s(256, "critic/actor batch size (K)", lo=2)
-    hidden: int = _s(256, "hidden units per layer", lo=1)
+    hidden: Optional[int] = _s(None, "hidden units per layer (default: 256; discrete: 128)", lo=1)
     layers: int = _s(2, "hidden layers per network", lo=1)
     repr_dim: int = _s(64, "representation size of phi(s,a) and psi(g)", lo=1)
     energy: str = _s("l2", "critic energy f = E(phi, psi): negative L2 distance or dot product", choices=ENERGIES)
@@ -68,12 +69,14 @@ class Config:
     sa_encoder: Optional[str] = _s(None, "how phi(s, a) takes the action: concatenated to the state, or one output head "
                                    "per action on a state trunk (finite actions only; default: concat; discrete: heads)",
                                    choices=SA_ENCODERS)
-    critic_lr: float = _s(3e-4, "critic learning rate", lo=0.0, lo_open=True)
-    actor_lr: float = _s(3e-4, "actor learning rate", lo=0.0, lo_open=True)
+    critic_lr: Optional[float] = _s(None, "critic learning rate (default: 3e-4; discrete: 1e-3)", lo=0.0, lo_open=True)
+    actor_lr: Optional[float] = _s(None, "actor learning rate (default: 3e-4; discrete: 1e-3)", lo=0.0, lo_open=True)
     alpha_lr: float = _s(3e-4, "entropy-temperature learning rate", lo=0.0, lo_open=True)
-    gamma: float = _s(0.99, "discount of the future-goal distribution", lo=0.0, hi=1.0, lo_open=True)
-    infonce: str = _s("forward", "critic loss: InfoNCE over goals per state-action pair (eq. 5), or its average "
-                      "with InfoNCE over state-action pairs per goal", choices=("forward", "symmetric"))
+    gamma: Optional[float] = _s(None, "discount of the future-goal distribution (default: 0.99; discrete: 0.9)",
+                                lo=0.0, hi=1.0, lo_open=True)
+    infonce: Optional[str] = _s(None, "critic loss: InfoNCE over goals per state-action pair (eq. 5), or its average "
+                                "with InfoNCE over state-action pairs per goal (default: forward; discrete: "
+                                "symmetric)", choices=("forward", "symmetric"))
     logsumexp_coef: float = _s(0.1, "coefficient of the squared-logsumexp regulariser", lo=0.0)
     target_entropy: Optional[float] = _s(None, "entropy target (default: -action_dim; discrete: 0.5 log(actions))")
     actor_random_goals: Optional[float] = _s(None, "fraction of the actor's batch whose goal is another row's positive "
@@ -84,6 +87,8 @@ class Config:
                              "vanish at a deterministic policy)", choices=("expected", "target"))
     explore_eps: Optional[float] = _s(None, "training actions: probability of a uniformly random action instead of "
                                       "the policy's (default: 0; discrete: 0.1)", lo=0.0, hi=1.0)
+    actor_logit_cap: Optional[float] = _s(None, "discrete actor: soft cap on the policy logits, cap * tanh(logit / cap), "
+                                          "so the policy never becomes exactly one-hot (0: no cap; default: none; discrete: 4)", lo=0.0)
     alpha_init: Optional[float] = _s(None, "initial entropy temperature (default: 1.0; discrete: 0.05)", lo=0.0, lo_open=True)
     # --- goal strategies --------------------------------------------------------------------
     ucgr_candidates: str = _s("batch", "ucgr: score the last critic batch's positives, or a fresh buffer sample", choices=UCGR_CANDIDATES)
@@ -134,10 +139,16 @@ def closest(name: str, options) -> str:
 
 # Settings whose default (None) depends on the task's action space: (continuous, discrete).
 ACTION_SPACE_DEFAULTS = {
+    "gamma": (0.99, 0.9),
+    "infonce": ("forward", "symmetric"),
+    "hidden": (256, 128),
+    "critic_lr": (3e-4, 1e-3),
+    "actor_lr": (3e-4, 1e-3),
     "sa_encoder": ("concat", "heads"),
     "actor_random_goals": (0.0, 0.5),
     "explore_eps": (0.0, 0.1),
     "alpha_init": (1.0, 0.05),
+    "actor_logit_cap": (None, 4.0),
 }
 
 
@@ -146,6 +157,13 @@ def for_actions(cfg: "Config", name: str, discrete: bool):
     else ``ACTION_SPACE_DEFAULTS``."""
     v = getattr(cfg, name)
     return v if v is not None else ACTION_SPACE_DEFAULTS[name][int(bool(discrete))]
+
+
+def resolve(cfg: "Config", discrete: bool) -> "Config":
+    """``cfg`` with every setting of ``ACTION_SPACE_DEFAULTS`` left unset given its value for this
+    action space. The trainer and the learner work on the resolved copy; a run's ``config.json``
+    keeps what the user set."""
+    return cfg.replace(**{name: for_actions(cfg, name, discrete) for name in ACTION_SPACE_DEFAULTS})
 
 
 # Settings whose default for discrete (Navix) tasks changed what a run does when they were added:
@@ -239,7 +257,7 @@ def validate(cfg: Config) -> Config:
             raise ConfigError(f"{f.name} must be {rel} {lo}; got {v}")
         if hi is not None and v > hi:
             raise ConfigError(f"{f.name} must be <= {hi}; got {v}")
-    if cfg.gamma >= 1.0:
+    if cfg.gamma is not None and cfg.gamma >= 1.0:
         raise ConfigError(f"gamma must be < 1; got {cfg.gamma}")
     if cfg.batch_size > cfg.buffer_size:
         raise ConfigError(f"batch_size ({cfg.batch_size}) is larger than buffer_size ({cfg.buffer_size})")

@@ -23,7 +23,7 @@ import numpy as np
 
 from ucgr import envs
 from ucgr import evaluate as evaluation
-from ucgr.config import Config, for_actions, validate
+from ucgr.config import Config, for_actions, resolve, validate
 from ucgr.crl import buffer as replay
 from ucgr.crl.learner import Learner, LearnerState
 from ucgr.goals import base as goals_base
@@ -63,8 +63,9 @@ class Trainer:
     """Everything compiled for one configuration. Build with ``make_train(cfg)``."""
 
     def __init__(self, cfg: Config):
-        self.cfg = cfg = validate(cfg)
+        cfg = validate(cfg)
         self.task = task = envs.from_config(cfg)
+        self.cfg = cfg = resolve(cfg, task.discrete)   # the action space's defaults filled in
         self.learner = Learner(cfg, task)
         self.strategy = goals_base.make(cfg, task, self.learner)
         # A categorical policy collapses in states it rarely leaves (a corner facing a wall in a

@@ -13,7 +13,7 @@ import jax
 import jax.numpy as jnp
 import optax
 
-from ucgr.config import for_actions
+from ucgr.config import for_actions, resolve
 from ucgr.crl import losses
 from ucgr.crl.buffer import Batch
 from ucgr.crl.networks import CategoricalActor, Critic, GaussianActor, energy, gaussian_sample, paired_energy
@@ -32,6 +32,7 @@ class Learner:
     """Networks and optimisers for one task and config; all methods are pure."""
 
     def __init__(self, cfg, task):
+        cfg = resolve(cfg, task.discrete)
         hidden = (cfg.hidden,) * cfg.layers
         self.cfg, self.task = cfg, task
         self.discrete = task.discrete
@@ -39,7 +40,7 @@ class Learner:
         net_obs_dim = self._obs_in(jnp.zeros((1, task.obs_dim))).shape[-1]
         self.sa_encoder = for_actions(cfg, "sa_encoder", task.discrete)
         self.critic_net = Critic(hidden, cfg.repr_dim, net_obs_dim, task.action_dim, cfg.layer_norm, self.sa_encoder)
-        self.actor_net = (CategoricalActor(hidden, task.action_dim) if task.discrete
+        self.actor_net = (CategoricalActor(hidden, task.action_dim, cfg.actor_logit_cap or None) if task.discrete
                           else GaussianActor(hidden, task.action_dim))
         self.actor_random_goals = for_actions(cfg, "actor_random_goals", task.discrete)
         self.critic_tx = optax.adam(cfg.critic_lr)

@@ -183,10 +183,19 @@ def gaussian_sample(mean, log_std, key):
 
 
 class CategoricalActor(nn.Module):
-    """pi(a | s, g) over a finite action set: returns logits."""
+    """pi(a | s, g) over a finite action set: returns logits.
+
+    ``logit_cap`` (if set) soft-caps the logits, cap * tanh(l / cap), so no action's probability
+    falls below exp(-2 cap) / A. Uncapped, Adam keeps growing the logits of a policy that is
+    already one-hot (its steps do not shrink with the gradient) until softmax underflows and the
+    policy never tries another action in that state again."""
     hidden: Sequence[int]
     num_actions: int
+    logit_cap: float | None = None
 
     @nn.compact
     def __call__(self, obs, goal):
-        return MLP(self.hidden, self.num_actions)(jnp.concatenate([obs, goal], -1))
+        logits = MLP(self.hidden, self.num_actions)(jnp.concatenate([obs, goal], -1))
+        if self.logit_cap is not None:
+            logits = self.logit_cap * jnp.tanh(logits / self.logit_cap)
+        return logits

@@ -609,6 +609,9 @@ def _decoder(b: _Built):
     return decode
 
 
+OBS_CODINGS = ("onehot", "onehot+player", "scaled")
+
+
 def onehot_features(obs, H: int, W: int):
     """The networks' view of a symbolic grid (``navix_obs="onehot"``): per cell, one-hot entity tag
     (0-10), colour (0-5) and state (0-3), flattened. A direction or a door state is then its own
@@ -619,17 +622,28 @@ def onehot_features(obs, H: int, W: int):
     return jnp.concatenate(parts, axis=-1).reshape(obs.shape[:-1] + (-1,))
 
 
+def player_features(obs, H: int, W: int):
+    """The player's row, column and direction, each one-hot (``H + W + 4`` units), decoded from the
+    grid. In the grid coding the direction is a unit of the player's own cell, so a network has to
+    learn what "facing south" means separately in every cell; here it is one unit everywhere."""
+    g = jnp.round(jnp.asarray(obs, jnp.float32).reshape(obs.shape[:-1] + (H * W, 3)) * CHANNEL_MAX)
+    cell = jnp.argmax(g[..., 0] == TAG_PLAYER, axis=-1)
+    direction = jnp.take_along_axis(g[..., 2], cell[..., None], axis=-1)[..., 0].astype(jnp.int32)
+    return jnp.concatenate([jax.nn.one_hot(cell // W, H), jax.nn.one_hot(cell % W, W),
+                            jax.nn.one_hot(direction, 4)], axis=-1)
+
+
 def make_navix(name: str, goal: str = "substate", *, layout_seed: int = 0,
                episode_length: Optional[int] = None, obs_coding: str = "onehot") -> Task:
     """Build the Navix task ``name`` (see :func:`names`) in goal space ``goal``.
 
     ``layout_seed`` picks the one fixed layout (``PRNGKey(layout_seed)`` for Navix's reset);
     ``episode_length`` defaults to MiniGrid's value for the task (module docstring);
-    ``obs_coding`` is what the networks see of the grid: ``"onehot"`` (:func:`onehot_features`) or
-    ``"scaled"`` (the observation itself).
+    ``obs_coding`` is what the networks see of the grid: ``"onehot"`` (:func:`onehot_features`),
+    ``"onehot+player"`` (that and :func:`player_features`) or ``"scaled"`` (the observation itself).
     """
-    if obs_coding not in ("onehot", "scaled"):
-        raise ValueError(f"obs_coding must be 'onehot' or 'scaled', got {obs_coding!r}")
+    if obs_coding not in OBS_CODINGS:
+        raise ValueError(f"obs_coding must be one of {OBS_CODINGS}, got {obs_coding!r}")
     if goal not in GOAL_SPACES:
         raise ValueError(f"Navix goal space must be one of {GOAL_SPACES}, got {goal!r}")
     _spec(name)
@@ -704,7 +718,12 @@ def make_navix(name: str, goal: str = "substate", *, layout_seed: int = 0,
         solved = np.asarray(b.solved_obs, np.float32)
 
     eval_set = solved[None].astype(np.float32)
-    features = (lambda x: onehot_features(x, H, W)) if obs_coding == "onehot" else None
+    if obs_coding == "onehot":
+        features = lambda x: onehot_features(x, H, W)
+    elif obs_coding == "onehot+player":
+        features = lambda x: jnp.concatenate([onehot_features(x, H, W), player_features(x, H, W)], -1)
+    else:
+        features = None
     return Task(
         name=name,
         goal_space=goal,
