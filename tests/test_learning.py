@@ -26,14 +26,14 @@ def test_documented_budget_pointmaze_u(tmp_path):
 def test_ucgr_greedy_navix_empty_8x8_in_ci_budget(tmp_path):
     """The issue's check: ucgr on navix-empty (8x8), greedy evaluation, reaches success >= 0.9
     within a step budget that trains in under two minutes here (160k steps, 32 environments,
-    about 100 s; every evaluation episode is the same, so success is 0 or 1).
+    about 85 s; every evaluation episode is the same, so success is 0 or 1).
 
-    This is one seed's outcome, not a rate. Seeds 0 to 4, each trained alone at these settings:
-    seed 2 reached the goal at 141k, 160k and 179k; seeds 0, 3 and 4 did not within 179k, seed 1
-    not within 160k (README, *Navix status*). A fixed seed on the CPU replays exactly, so the test fails when
-    a change breaks what got this run there."""
+    This is one seed's outcome, not a rate. Seeds 0 to 2, each trained alone at these settings:
+    seed 1 reached the goal at 122k and 141k steps, seed 2 at 141k; seed 0 did not within 160k
+    (README, *Navix status*). A fixed seed on the CPU replays exactly, so the test fails when a
+    change breaks what got this run there."""
     cfg = Config(env="navix-empty", method="ucgr", num_envs=32, prefill_steps=8192, buffer_size=250_000,
-                 eval_episodes=2, num_evals=8, steps=8192 + 8 * 37 * 32 * 16, seed=2)
+                 eval_episodes=2, num_evals=8, steps=8192 + 8 * 37 * 32 * 16, seed=1)
     res = run(cfg, progress=False, run_dir=tmp_path)
     best = max(r["easy/success"] for r in res.rows)
     assert best >= 0.9, [(r["env_steps"], r["easy/success"]) for r in res.rows]
@@ -47,7 +47,7 @@ def test_ucgr_greedy_navix_empty_5x5_most_seeds(tmp_path):
     (before the discrete defaults of gamma, InfoNCE direction, width and learning rates)."""
     cfg = Config(env="navix-empty-5x5", method="ucgr", num_envs=32, prefill_steps=8192, eval_episodes=8,
                  num_evals=8, steps=100_000, gamma=0.99, infonce="forward", hidden=256, critic_lr=3e-4,
-                 actor_lr=3e-4, actor_logit_cap=0.0)
+                 actor_lr=3e-4, actor_logit_cap=0.0, explore_eps=0.1)
     res = run(cfg, seeds=[0, 1, 2], progress=False, run_dir=tmp_path)
     best = {s: max(r["easy/success"] for r in res.rows if r["seed"] == s) for s in (0, 1, 2)}
     assert sum(v >= 0.9 for v in best.values()) >= 2, best

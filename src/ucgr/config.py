@@ -86,7 +86,7 @@ class Config:
                              "cross-entropy to its minimiser softmax(f/alpha) (same optimum; its gradient does not "
                              "vanish at a deterministic policy)", choices=("expected", "target"))
     explore_eps: Optional[float] = _s(None, "training actions: probability of a uniformly random action instead of "
-                                      "the policy's (default: 0; discrete: 0.1)", lo=0.0, hi=1.0)
+                                      "the policy's (default: 0; discrete: 0.2)", lo=0.0, hi=1.0)
     actor_logit_cap: Optional[float] = _s(None, "discrete actor: soft cap on the policy logits, cap * tanh(logit / cap), "
                                           "so the policy never becomes exactly one-hot (0: no cap; default: none; discrete: 4)", lo=0.0)
     alpha_init: Optional[float] = _s(None, "initial entropy temperature (default: 1.0; discrete: 0.05)", lo=0.0, lo_open=True)
@@ -146,7 +146,7 @@ ACTION_SPACE_DEFAULTS = {
     "actor_lr": (3e-4, 1e-3),
     "sa_encoder": ("concat", "heads"),
     "actor_random_goals": (0.0, 0.5),
-    "explore_eps": (0.0, 0.1),
+    "explore_eps": (0.0, 0.2),
     "alpha_init": (1.0, 0.05),
     "actor_logit_cap": (None, 4.0),
 }
