@@ -23,7 +23,7 @@ import numpy as np
 
 from ucgr import envs
 from ucgr import evaluate as evaluation
-from ucgr.config import Config, for_actions, resolve, validate
+from ucgr.config import Config, resolve, validate
 from ucgr.crl import buffer as replay
 from ucgr.crl.learner import Learner, LearnerState
 from ucgr.goals import base as goals_base
@@ -68,9 +68,6 @@ class Trainer:
         self.cfg = cfg = resolve(cfg, task.discrete)   # the action space's defaults filled in
         self.learner = Learner(cfg, task)
         self.strategy = goals_base.make(cfg, task, self.learner)
-        # A categorical policy collapses in states it rarely leaves (a corner facing a wall in a
-        # gridworld) and then never tries the way out; a little uniform exploration keeps data there.
-        self.explore_eps = for_actions(cfg, "explore_eps", task.discrete)
         self.cap = replay.capacity_steps(cfg.buffer_size, cfg.num_envs, cfg.unroll_length)
         self.rounds_per_eval = cfg.rounds_per_eval
         self.total_rounds = self.rounds_per_eval * cfg.num_evals
@@ -132,11 +129,11 @@ class Trainer:
                 action = self.learner.random_action(k_act, E)
             else:
                 action = self.learner.act(c.learner.actor, env.obs, goal, k_act)
-                if self.explore_eps > 0:
+                if self.cfg.explore_eps > 0:
                     # epsilon-uniform behaviour (see Config.explore_eps): a state where the policy has
                     # collapsed still sees every action now and then, so the critic can correct it
                     rand = self.learner.random_action(k_rand, E)
-                    take = jax.random.uniform(k_eps, (E,)) < self.explore_eps
+                    take = jax.random.uniform(k_eps, (E,)) < self.cfg.explore_eps
                     action = jnp.where(take.reshape((-1,) + (1,) * (action.ndim - 1)), rand, action)
             nxt, terminated = v_step(env, action)
             next_goal = v_goal_of(nxt.obs)

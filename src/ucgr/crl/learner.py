@@ -13,7 +13,7 @@ import jax
 import jax.numpy as jnp
 import optax
 
-from ucgr.config import for_actions, resolve
+from ucgr.config import resolve
 from ucgr.crl import losses
 from ucgr.crl.buffer import Batch
 from ucgr.crl.networks import CategoricalActor, Critic, GaussianActor, energy, gaussian_sample, paired_energy
@@ -38,17 +38,12 @@ class Learner:
         self.discrete = task.discrete
         # obs_dim here is what the networks see (a task may code its observation, e.g. one-hot)
         net_obs_dim = self._obs_in(jnp.zeros((1, task.obs_dim))).shape[-1]
-        self.sa_encoder = for_actions(cfg, "sa_encoder", task.discrete)
-        self.critic_net = Critic(hidden, cfg.repr_dim, net_obs_dim, task.action_dim, cfg.layer_norm, self.sa_encoder)
+        self.critic_net = Critic(hidden, cfg.repr_dim, net_obs_dim, task.action_dim, cfg.layer_norm, cfg.sa_encoder)
         self.actor_net = (CategoricalActor(hidden, task.action_dim, cfg.actor_logit_cap or None) if task.discrete
                           else GaussianActor(hidden, task.action_dim))
-        self.actor_random_goals = for_actions(cfg, "actor_random_goals", task.discrete)
         self.critic_tx = optax.adam(cfg.critic_lr)
         self.actor_tx = optax.adam(cfg.actor_lr)
         self.alpha_tx = optax.adam(cfg.alpha_lr)
-        # A categorical policy's critic gaps are small next to SAC's usual start alpha = 1, which keeps
-        # it uniform for a long time; discrete tasks start cooler (measured on navix-empty).
-        self.alpha_init = for_actions(cfg, "alpha_init", task.discrete)
         if cfg.target_entropy is not None:
             self.target_entropy = cfg.target_entropy
         elif task.discrete:
@@ -74,7 +69,9 @@ class Learner:
         act = jnp.zeros((1, t.action_dim))
         critic = self.critic_net.init(kc, obs, act, goal)
         actor = self.actor_net.init(ka, obs, goal)
-        log_alpha = jnp.log(jnp.asarray(self.alpha_init, jnp.float32))
+        # alpha_init: discrete tasks start cooler than SAC's usual 1, which kept a categorical policy
+        # uniform for a long time next to its small critic gaps (measured on navix-empty).
+        log_alpha = jnp.log(jnp.asarray(self.cfg.alpha_init, jnp.float32))
         return LearnerState(critic, actor, log_alpha, self.critic_tx.init(critic),
                             self.actor_tx.init(actor), self.alpha_tx.init(log_alpha))
 
@@ -108,7 +105,7 @@ class Learner:
         from the goal marginal), as the original CRL code's ``random_goals``. Measured on a
         gridworld: with own futures only, a state where the agent got stuck is trained almost only
         towards itself, and the actor kept a no-op there that the critic already ranked last."""
-        n = int(round(self.actor_random_goals * goal.shape[0]))
+        n = int(round(self.cfg.actor_random_goals * goal.shape[0]))
         if n == 0:
             return goal
         return goal.at[:n].set(jnp.roll(goal, 1, axis=0)[:n])

@@ -612,12 +612,17 @@ def _decoder(b: _Built):
 OBS_CODINGS = ("onehot", "onehot+player", "scaled")
 
 
+def _cell_codes(obs, H: int, W: int):
+    """The integer tag, colour and state of every cell, ``(..., H * W, 3)``, from the scaled grid."""
+    g = jnp.round(jnp.asarray(obs, jnp.float32).reshape(obs.shape[:-1] + (H * W, 3)) * CHANNEL_MAX)
+    return g.astype(jnp.int32)
+
+
 def onehot_features(obs, H: int, W: int):
     """The networks' view of a symbolic grid (``navix_obs="onehot"``): per cell, one-hot entity tag
     (0-10), colour (0-5) and state (0-3), flattened. A direction or a door state is then its own
     input unit instead of a fraction in one channel, which an MLP otherwise has to decode per cell."""
-    g = jnp.round(jnp.asarray(obs, jnp.float32).reshape(obs.shape[:-1] + (H * W, 3)) * CHANNEL_MAX)
-    g = g.astype(jnp.int32)
+    g = _cell_codes(obs, H, W)
     parts = [jax.nn.one_hot(g[..., i], int(CHANNEL_MAX[i]) + 1) for i in range(3)]
     return jnp.concatenate(parts, axis=-1).reshape(obs.shape[:-1] + (-1,))
 
@@ -626,9 +631,9 @@ def player_features(obs, H: int, W: int):
     """The player's row, column and direction, each one-hot (``H + W + 4`` units), decoded from the
     grid. In the grid coding the direction is a unit of the player's own cell, so a network has to
     learn what "facing south" means separately in every cell; here it is one unit everywhere."""
-    g = jnp.round(jnp.asarray(obs, jnp.float32).reshape(obs.shape[:-1] + (H * W, 3)) * CHANNEL_MAX)
+    g = _cell_codes(obs, H, W)
     cell = jnp.argmax(g[..., 0] == TAG_PLAYER, axis=-1)
-    direction = jnp.take_along_axis(g[..., 2], cell[..., None], axis=-1)[..., 0].astype(jnp.int32)
+    direction = jnp.take_along_axis(g[..., 2], cell[..., None], axis=-1)[..., 0]
     return jnp.concatenate([jax.nn.one_hot(cell // W, H), jax.nn.one_hot(cell % W, W),
                             jax.nn.one_hot(direction, 4)], axis=-1)
 
