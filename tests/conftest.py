@@ -2,6 +2,10 @@ import os
 
 # Tests run on the CPU, in float32, deterministically; keep XLA from grabbing every core's threads twice.
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
+# Most tests check mechanics (shapes, resume, vmapped = sequential), where compiling is the whole
+# cost: XLA's optimisations are off for them, and for the `ucgr` subprocesses they start (the
+# variable is inherited). Tests that measure learning or speed are marked `optimized`.
+os.environ.setdefault("JAX_DISABLE_MOST_OPTIMIZATIONS", "1")
 # One fresh compilation cache per test session (ucgr.cache): tests that compile the same tiny
 # program again, in this process or in a `ucgr train` subprocess, load it instead. Fresh each
 # session, so a run still starts from nothing.
@@ -17,6 +21,22 @@ enable_compilation_cache()
 import pytest  # noqa: E402
 
 from ucgr.config import Config  # noqa: E402
+
+
+@pytest.fixture(autouse=True)
+def _xla_optimisations(request):
+    """XLA's optimisations on for tests marked `optimized` (as a user's run would compile)."""
+    if request.node.get_closest_marker("optimized") is None:
+        yield
+        return
+    import jax
+
+    old = jax.config.read("jax_disable_most_optimizations")
+    jax.config.update("jax_disable_most_optimizations", False)
+    try:
+        yield
+    finally:
+        jax.config.update("jax_disable_most_optimizations", old)
 
 
 @pytest.fixture

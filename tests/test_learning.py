@@ -9,6 +9,8 @@ import pytest
 from ucgr.config import Config
 from ucgr.runner import run
 
+pytestmark = pytest.mark.optimized  # learning outcomes, compiled as a user's run is
+
 
 def test_crl_learns_pointmaze_u_in_ci_budget(tmp_path):
     cfg = Config(env="pointmaze-u", method="crl", steps=1_000_000, num_evals=4, seed=0)

@@ -19,7 +19,7 @@ def test_two_vmapped_seeds_train_and_match_sequential(tiny_cfg, method):
     trainer = make_train(tiny_cfg.replace(method=method))
     train = jax.jit(trainer.train)
     keys = jnp.stack([jax.random.PRNGKey(0), jax.random.PRNGKey(1)])
-    carry_v, metrics_v = jax.jit(jax.vmap(trainer.train))(keys)
+    carry_v, metrics_v = jax.jit(trainer.train_seeds)(keys)
     assert metrics_v["easy/success"].shape == (2, tiny_cfg.num_evals)
     assert np.all(np.isfinite(np.asarray(metrics_v["train/critic_loss"])))
     assert int(carry_v.learner.critic_opt[0].count[0]) == trainer.total_rounds * tiny_cfg.updates_per_round

@@ -85,7 +85,7 @@ def _cases(cfg: Config, rounds: int, seeds: Sequence[int], parts: bool):
         cases.append(_Case(f"{cfg.method}/evaluate", jax.jit(evaluate), carry, eval_steps))
     for n in seeds:
         c = carry if n == 1 else jax.block_until_ready(
-            jax.jit(jax.vmap(tr.init))(jax.vmap(jax.random.PRNGKey)(jnp.arange(n, dtype=jnp.uint32))))
+            jax.jit(tr.init_seeds)(jax.vmap(jax.random.PRNGKey)(jnp.arange(n, dtype=jnp.uint32))))
         f = (jax.jit(tr.run_rounds, static_argnums=2) if n == 1 else
              jax.jit(jax.vmap(tr.run_rounds, in_axes=(0, None, None)), static_argnums=2))
         cases.append(_Case(f"{cfg.method}/train/seeds={n}", f, c, n * rounds * cfg.steps_per_round,

@@ -37,7 +37,7 @@ def load_run(run_dir: Path):
     saved, seeds = got
     trainer = make_train(saved_config(saved))
     keys = jax.vmap(jax.random.PRNGKey)(np.asarray(seeds, np.uint32))
-    like = jax.eval_shape(jax.vmap(trainer.init), keys)
+    like = jax.eval_shape(trainer.init_seeds, keys)
     carry, _, _, _ = ckpt.load_latest(run_dir / "checkpoints", like)
     return trainer, jax.tree.map(lambda x: x[0], carry)
 

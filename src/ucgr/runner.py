@@ -149,7 +149,7 @@ def run(cfg: Config, seeds: Sequence[int] | None = None, progress: bool = True,
     trainer = make_train(cfg)
     place = _placement(cfg, trainer)
     keys = jax.vmap(jax.random.PRNGKey)(np.asarray(seeds, np.uint32))
-    init = jax.jit(jax.vmap(trainer.init))
+    init = jax.jit(trainer.init_seeds)
     chunk = jax.jit(jax.vmap(trainer.run_rounds, in_axes=(0, None, None)), static_argnums=2)
     evaluate = jax.jit(jax.vmap(trainer.evaluate))
     finite = jax.jit(lambda c: {"parameters": jnp.all(jnp.array([jnp.all(jnp.isfinite(x)) for x in

@@ -9,7 +9,7 @@ Before the first round the buffer is filled with random actions (Algorithm 1, li
 
 ``make_train(cfg)`` returns a ``Trainer`` whose pieces (init, run_rounds, evaluate) are pure
 functions; ``trainer.train(key)`` composes them with ``lax.scan`` into one program, so
-``jax.vmap(trainer.train)(keys)`` trains several seeds at once. The command-line driver calls the
+``trainer.train_seeds(keys)`` (``jax.vmap(trainer.train)``) trains several seeds at once. The command-line driver calls the
 same pieces chunk by chunk to show progress and write results as they come.
 """
 
@@ -165,14 +165,14 @@ class Trainer:
                       cmd.dist_sq + jnp.sum(jnp.where(done, dist ** 2, 0.0)))
 
     # ------------------------------------------------------------------ pieces
-    def init(self, key) -> Carry:
-        """Fresh learner, envs and buffer, then the random-policy prefill."""
+    def fresh(self, key) -> Carry:
+        """Fresh learner, envs and buffer (no experience yet)."""
         cfg, task = self.cfg, self.task
         k_learn, k_env, k_strat, k_run = jax.random.split(key, 4)
         env = jax.vmap(task.reset)(jax.random.split(k_env, cfg.num_envs))
         start_goals = jax.vmap(task.goal_of)(env.obs)
         strat = self.strategy.init(k_strat, start_goals)
-        c = Carry(
+        return Carry(
             learner=self.learner.init(k_learn), env=env,
             t=jnp.zeros(cfg.num_envs, jnp.int32), ep_id=jnp.zeros(cfg.num_envs, jnp.int32),
             goal=start_goals,
@@ -180,13 +180,28 @@ class Trainer:
             strat=strat, key=k_run, env_steps=jnp.zeros((), jnp.int32),
             visited=jnp.zeros(self.num_cells, bool), cmd=self._empty_cmd(), stats=self._zero_stats())
 
-        def prefill(c, _):
+    def prefill(self, c: Carry) -> Carry:
+        """The random-policy prefill (Algorithm 1, line 2)."""
+        cfg = self.cfg
+
+        def body(c, _):
             key, k_sel, k_roll = jax.random.split(c.key, 3)
             pending = goals_base.select(c.strat.goals, c.strat.scores, k_sel, cfg.num_envs, self.strategy.subset)
             return self._rollout(c._replace(key=key), pending, k_roll, random_policy=True), None
 
-        c, _ = jax.lax.scan(prefill, c, None, length=cfg.prefill_rounds)
+        c, _ = jax.lax.scan(body, c, None, length=cfg.prefill_rounds)
         return c._replace(cmd=self._empty_cmd())
+
+    def init(self, key) -> Carry:
+        """Fresh learner, envs and buffer, then the random-policy prefill (one seed; see init_seeds)."""
+        return self.prefill(self.fresh(key))
+
+    def init_seeds(self, keys) -> Carry:
+        """``init`` for a batch of seeds. Vmapped in two steps so that every leaf of the carry is
+        batched before the prefill's scan is traced: from a carry that is only partly batched (the
+        envs' reset state is the same for every seed), JAX's scan batching rule batches the whole
+        body again on each pass until the batched set settles, seconds each for a Navix step."""
+        return jax.vmap(self.prefill)(jax.vmap(self.fresh)(keys))
 
     def round(self, c: Carry, round_index) -> Carry:
         """One iteration of Algorithm 1: updates, goal-pool refresh, goal draw, experience."""
@@ -264,11 +279,18 @@ class Trainer:
 
     # ------------------------------------------------------------------ the whole run
     def train(self, key):
-        """The whole run as one pure function of a key: vmap it over keys to train seeds at once.
+        """The whole run as one pure function of a key (``train_seeds`` for several at once).
 
         Returns (final carry, metrics) with one row per evaluation in every metric.
         """
-        c = self.init(key)
+        return self._train_from(self.fresh(key))
+
+    def train_seeds(self, keys):
+        """``jax.vmap(train)(keys)``, with the carry batched before any scan (see init_seeds)."""
+        return jax.vmap(self._train_from)(jax.vmap(self.fresh)(keys))
+
+    def _train_from(self, c: Carry):
+        c = self.prefill(c)
 
         def block(c, e):
             c = self.run_rounds(c, e * self.rounds_per_eval, self.rounds_per_eval)

@@ -564,6 +564,9 @@ def _build(name: str, layout_seed: int) -> _Built:
     family = _family(name)
     plan = _plan(world, family)
 
+    # jit-wrapped, the step is traced once per task and shape: the loop's prefill, training and
+    # evaluation rollouts reuse that trace instead of re-running Navix's Python each time.
+    step = jax.jit(step)
     replay_fn = _make_replay(step, init_ts, init_obs)
     solved_obs = _run_replay(replay_fn, plan)[0][-1]
     built = _Built(env=env, step=step, init_ts=init_ts, init_obs=init_obs, H=H, W=W, family=family,
