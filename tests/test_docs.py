@@ -16,3 +16,23 @@ def test_ci_runs_the_readme_test_command():
     ci = (Path(__file__).resolve().parents[1] / ".ci" / "run").read_text()
     cmd = 'python3 -m venv .venv && .venv/bin/pip install -e ".[test]" && .venv/bin/python -m pytest'
     assert cmd in README and cmd in ci
+
+
+def test_every_figure_the_docs_show_or_name_is_in_the_repository():
+    """docs/results.md's images and the docs/figures/ folders it names exist and are tracked by git
+    (an ignore rule once kept them out of the repository)."""
+    import re
+    import subprocess
+
+    root = Path(__file__).resolve().parents[1]
+    text = (root / "docs" / "results.md").read_text()
+    shown = [root / "docs" / p for p in re.findall(r"!\[[^\]]*\]\(([^)]+)\)", text)]
+    named = [root / p.rstrip("/") for p in re.findall(r"docs/figures/[\w./-]+", text)]
+    assert shown, "docs/results.md shows no figure"
+    for p in shown + named:
+        assert p.exists(), f"docs/results.md refers to {p.relative_to(root)}, which is missing"
+    if (root / ".git").exists():
+        tracked = subprocess.run(["git", "-C", str(root), "ls-files", "docs/figures"], capture_output=True,
+                                 text=True).stdout.split()
+        for p in shown:
+            assert str(p.relative_to(root)) in tracked, f"{p.relative_to(root)} is not tracked by git"
