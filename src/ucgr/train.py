@@ -9,8 +9,9 @@ Before the first round the buffer is filled with random actions (Algorithm 1, li
 
 ``make_train(cfg)`` returns a ``Trainer`` whose pieces (init, run_rounds, evaluate) are pure
 functions; ``trainer.train(key)`` composes them with ``lax.scan`` into one program, so
-``trainer.train_seeds(keys)`` (``jax.vmap(trainer.train)``) trains several seeds at once. The command-line driver calls the
-same pieces chunk by chunk to show progress and write results as they come.
+``trainer.train_seeds(keys)`` (``jax.vmap(trainer.train)``) trains several seeds at once. The
+command-line driver calls the same pieces chunk by chunk to show progress and write results as
+they come.
 """
 
 from __future__ import annotations
