@@ -4,7 +4,7 @@ import os
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 # Most tests check mechanics (shapes, resume, vmapped = sequential), where compiling is the whole
 # cost: XLA's optimisations are off for them, and for the `ucgr` subprocesses they start (the
-# variable is inherited). Tests that measure learning or speed are marked `optimized`.
+# variable is inherited). Tests that measure learning are marked `optimized`.
 os.environ.setdefault("JAX_DISABLE_MOST_OPTIMIZATIONS", "1")
 # One fresh compilation cache per test session (ucgr.cache): tests that compile the same tiny
 # program again, in this process or in a `ucgr train` subprocess, load it instead. Fresh each
