@@ -1,7 +1,9 @@
 """Learning outcomes within a step budget (not timings).
 
-The CI check trains `crl` on pointmaze-u for 1M environment steps (about a minute here) and asserts
-that at least half of the easy goals are reached; the slow check is the README's documented budget.
+The CI checks: `crl` on pointmaze-u for 1M environment steps (about a minute here) reaches at
+least half of the easy goals, and `ucgr` on navix-empty (8x8) reaches the goal greedily within 160k
+steps. The slow checks are the README's documented point-maze budget and Navix Empty 5x5 over three
+seeds.
 """
 
 import pytest
@@ -32,8 +34,8 @@ def test_ucgr_greedy_navix_empty_8x8_in_ci_budget(tmp_path):
 
     This is one seed's outcome, not a rate. Seeds 0 to 4, each trained alone at these settings:
     seed 1 reached the goal at 122k and 141k steps, seed 2 at 141k, seed 4 at 122k and 141k;
-    seeds 0 and 3 did not within 160k (README, *Navix status*). A fixed seed on the CPU replays exactly, so the test fails when a
-    change breaks what got this run there."""
+    seeds 0 and 3 did not within 160k (README, *Navix status*). A fixed seed on the CPU replays
+    exactly, so the test fails when a change breaks what got this run there."""
     cfg = Config(env="navix-empty", method="ucgr", num_envs=32, prefill_steps=8192, buffer_size=250_000,
                  eval_episodes=2, num_evals=8, steps=8192 + 8 * 37 * 32 * 16, seed=1)
     res = run(cfg, progress=False, run_dir=tmp_path)

@@ -201,7 +201,7 @@ class Trainer:
         """``init`` for a batch of seeds. Vmapped in two steps so that every leaf of the carry is
         batched before the prefill's scan is traced: from a carry that is only partly batched (the
         envs' reset state is the same for every seed), JAX's scan batching rule batches the whole
-        body again on each pass until the batched set settles, seconds each for a Navix step."""
+        body again on each pass until the batched set settles (about a second a pass for Navix)."""
         return jax.vmap(self.prefill)(jax.vmap(self.fresh)(keys))
 
     def round(self, c: Carry, round_index) -> Carry:
