@@ -1,10 +1,13 @@
 import os
 
+# The environment as the session found it: the learning checks train in a process started with it.
+USER_ENVIRON = dict(os.environ)
 # Tests run on the CPU, in float32, deterministically; keep XLA from grabbing every core's threads twice.
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 # Most tests check mechanics (shapes, resume, vmapped = sequential), where compiling is the whole
-# cost: XLA's optimisations are off for them, and for the `ucgr` subprocesses they start (the
-# variable is inherited). Tests that measure learning are marked `optimized`.
+# cost: they compile quickly (XLA's optimisations and its newer CPU emitters off, ucgr.cache), and
+# so do the `ucgr` subprocesses they start (the variables are inherited). Set before JAX is
+# imported: it reads the first when imported, XLA the flags when its CPU backend starts.
 os.environ.setdefault("JAX_DISABLE_MOST_OPTIMIZATIONS", "1")
 # One fresh compilation cache per test session (ucgr.cache): tests that compile the same tiny
 # program again, in this process or in a `ucgr train` subprocess, load it instead. Fresh each
@@ -14,8 +17,9 @@ if "UCGR_CACHE_DIR" not in os.environ and "JAX_COMPILATION_CACHE_DIR" not in os.
 
     os.environ["UCGR_CACHE_DIR"] = tempfile.mkdtemp(prefix="ucgr-test-xla-")
 
-from ucgr.cache import enable_compilation_cache  # noqa: E402
+from ucgr.cache import enable_compilation_cache, fast_compile_vars  # noqa: E402
 
+os.environ.update(fast_compile_vars())
 enable_compilation_cache()
 
 import pytest  # noqa: E402
@@ -23,20 +27,15 @@ import pytest  # noqa: E402
 from ucgr.config import Config  # noqa: E402
 
 
-@pytest.fixture(autouse=True)
-def _xla_optimisations(request):
-    """XLA's optimisations on for tests marked `optimized` (as a user's run would compile)."""
-    if request.node.get_closest_marker("optimized") is None:
-        yield
-        return
-    import jax
-
-    old = jax.config.read("jax_disable_most_optimizations")
-    jax.config.update("jax_disable_most_optimizations", False)
-    try:
-        yield
-    finally:
-        jax.config.update("jax_disable_most_optimizations", old)
+@pytest.fixture
+def user_environ():
+    """The environment of a user's run: this session's, without its quick-compile variables."""
+    env = dict(os.environ)
+    for k in fast_compile_vars({}):
+        env.pop(k, None)
+        if k in USER_ENVIRON:
+            env[k] = USER_ENVIRON[k]
+    return env
 
 
 @pytest.fixture

@@ -8,8 +8,9 @@ compared on, ``ucgr`` and ``mega`` one cell evaluated on both).
 Scales:
 
 - ``smoke``: every cell runs the minimum (random prefill, a couple of rounds of two updates, two
-  evaluations) with the smallest networks, and compiles with XLA's optimisations off: it checks
-  that every cell of a suite builds, trains, evaluates and plots; its numbers mean nothing.
+  evaluations) with the smallest networks, and compiles quickly (XLA's optimisations and its newer
+  CPU emitters off, ``ucgr.cache.fast_compile_vars``): it checks that every cell of a suite builds,
+  trains, evaluates and plots; its numbers mean nothing.
 - ``cpu``: the default settings, with budgets sized so that a suite finishes on a 2-core machine in a
   few hours (pointmaze and navix; the ant suites at this scale are a short look, not a result).
 - ``paper``: the paper's budgets and three seeds, for a GPU.
@@ -33,7 +34,7 @@ class Scale:
     seeds: int
     settings: dict = field(default_factory=dict)        # shared by every cell
     steps: dict = field(default_factory=dict)           # task -> total env steps per seed (overrides)
-    fast_compile: bool = False                          # XLA optimisations off (smoke only)
+    fast_compile: bool = False                          # quick compile (smoke only)
     jobs: int = 1                                       # cells trained at once (worker processes)
     note: str = ""
 
@@ -131,7 +132,7 @@ def budgets_markdown() -> str:
                     else _m(vals[0])
             else:
                 steps = f"{sc.settings.get('steps', 'default')}"
-            other = "smallest settings, XLA optimisations off" if scale == "smoke" else \
+            other = "smallest settings, quick compile" if scale == "smoke" else \
                 ", ".join(f"{k}={v}" for k, v in sc.settings.items()) or "defaults"
             tasks = ", ".join(t.split("-", 1)[1] for t in s.tasks)
             lines.append(f"| `{s.name}` | {s.figure} | {tasks} | {', '.join(s.goals)} | `{scale}` | {sc.seeds} | "

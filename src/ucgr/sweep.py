@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Sequence
 
+from ucgr.cache import fast_compile_vars
 from ucgr.config import Config, ConfigError, EVAL_SETS, SETTINGS, from_dict, read_run, validate, with_defaults
 
 # Settings a sweep controls itself: not allowed in --set.
@@ -181,7 +182,9 @@ def _same(cell: Cell, d: Path) -> bool:
 
 @contextlib.contextmanager
 def fast_compile(on: bool):
-    """XLA's optimisations off for the duration (smoke runs: compilation is their whole cost)."""
+    """XLA's optimisations off for the duration (smoke runs: compilation is their whole cost). The
+    workers of a sweep with several jobs also start with the older CPU emitters
+    (:func:`ucgr.cache.fast_compile_vars`), which a running process cannot switch to."""
     import jax
 
     if not on:
@@ -223,6 +226,21 @@ def train_cell(cell_dict: dict, run_dir: str, resume: bool, progress: bool = Fal
     tmp.write_text(json.dumps(info, indent=2) + "\n")
     os.replace(tmp, d / DONE)
     return info
+
+
+@contextlib.contextmanager
+def _environ(variables: dict):
+    """``os.environ`` with ``variables`` set for the duration (a child process started then inherits them)."""
+    before = {k: os.environ.get(k) for k in variables}
+    os.environ.update(variables)
+    try:
+        yield
+    finally:
+        for k, v in before.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
 
 
 def _worker_init(fast: bool):
@@ -327,8 +345,10 @@ def run_sweep(cells: list[Cell], out: str | os.PathLike, *, jobs: int = 1, fast:
         from ucgr import runner
 
         ctx = mp.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_worker_init,
-                                 initargs=(fast,)) as pool:
+        # XLA reads its flags when a process starts JAX: the workers start with the quick-compile ones.
+        with _environ(fast_compile_vars() if fast else {}), \
+                ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_worker_init,
+                                    initargs=(fast,)) as pool:
             futs = {}
             for c, resume in todo:
                 futs[pool.submit(_worker_train, c.to_dict(), str(out / c.name), resume)] = c
