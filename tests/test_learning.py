@@ -43,10 +43,10 @@ def test_ucgr_greedy_navix_empty_8x8_in_ci_budget(tmp_path, user_environ):
     within a step budget that trains in under two minutes here (160k steps, 32 environments,
     about 85 s; every evaluation episode is the same, so success is 0 or 1).
 
-    This is one seed's outcome, not a rate. Seeds 0 to 4, each trained alone at these settings:
-    seed 1 reached the goal at 122k and 141k steps, seed 2 at 141k, seed 4 at 122k and 141k;
-    seeds 0 and 3 did not within 160k (README, *Navix status*). A fixed seed on the CPU replays
-    exactly, so the test fails when a change breaks what got this run there."""
+    This is one seed's outcome, not a rate. Seeds 0 to 9, each trained alone at these settings:
+    7 reached the goal (seed 1 at 122k and 141k steps); seeds 0, 3 and 5 did not within 160k
+    (README, *Navix status*). A fixed seed on the CPU replays exactly, so the test fails when a
+    change breaks what got this run there."""
     rows = train(tmp_path, user_environ, env="navix-empty", method="ucgr", num_envs=32, prefill_steps=8192,
                  buffer_size=250_000, eval_episodes=2, num_evals=8, steps=8192 + 8 * 37 * 32 * 16, seed=1)
     best = max(r["easy/success"] for r in rows)
