@@ -1,4 +1,5 @@
-"""Compilation: the command line's persistent cache (where it lives, how to turn it off) and the quick-compile variables."""
+"""Compilation: the command line's persistent cache (where it lives, how to turn it off), and the
+quick-compile variables."""
 
 from pathlib import Path
 
