@@ -262,7 +262,7 @@ def test_plot_command(tmp_path, capsys):
 
 
 # ---------------------------------------------------------------------------------------------
-# whole suites at the smoke scale (minutes; run with -m suite)
+# whole suites at the smoke scale (about a minute each; -m suite runs only them)
 
 @pytest.mark.suite
 @pytest.mark.parametrize("suite", ["pointmaze", "navix"])
