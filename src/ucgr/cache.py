@@ -61,8 +61,9 @@ def fast_compile_vars(environ=None) -> dict[str, str]:
     """The variables that make XLA compile quickly: most optimisations off, the older CPU emitters.
 
     Returns the two variables, their values merged with ``environ``'s (default ``os.environ``,
-    which is not changed): a flag or variable already set there is kept. XLA reads its flags once, when JAX starts its CPU backend,
-    so they take effect in a process started with them (a sweep's workers, a test's subprocess).
+    which is not changed): a flag or variable already set there is kept. XLA reads its flags once,
+    when JAX starts its CPU backend, so they take effect in a process started with them (a sweep's
+    workers, a test's subprocess) or one that has not yet run JAX.
     """
     environ = os.environ if environ is None else environ
     flags = environ.get("XLA_FLAGS", "").split()

@@ -7,14 +7,12 @@ on stderr and exit code 2, raised before anything is compiled.
 from __future__ import annotations
 
 import json
-import os
 import sys
 from dataclasses import MISSING, fields
 from pathlib import Path
 
 import click
 
-from ucgr.cache import fast_compile_vars
 from ucgr.config import Config, ConfigError, SETTINGS, closest, from_dict, read_run, saved_config, validate
 
 
@@ -361,8 +359,6 @@ def sweep(suite, scale, envs_, methods, goals, seeds, sets, config_file, out, jo
             click.echo(f"{c.name}  seeds {c.seeds}  steps {c.cfg.steps:,}  compared on {'/'.join(c.eval_sets)}")
         click.echo(f"{len(cells)} cells")
         return
-    if fast:  # XLA reads its flags when JAX starts its backend, which this process has not done yet
-        os.environ.update(fast_compile_vars())
     failed = None
     try:
         sw.run_sweep(cells, out, jobs=jobs, fast=fast, progress=not quiet, echo=click.echo)

@@ -289,6 +289,13 @@ def run_sweep(cells: list[Cell], out: str | os.PathLike, *, jobs: int = 1, fast:
               progress: bool = True, echo: Callable[[str], None] = print) -> dict:
     """Train every cell not yet finished. Returns ``{cell name: outcome}``; raises SweepFailed at the end if
     any cell failed (after all the others ran)."""
+    # XLA reads its flags when a process starts JAX: worker processes start with the quick-compile
+    # ones, and so does this one if it has not run JAX yet (``ucgr sweep --jobs 1``).
+    with _environ(fast_compile_vars() if fast else {}):
+        return _run_sweep(cells, out, jobs=jobs, fast=fast, progress=progress, echo=echo)
+
+
+def _run_sweep(cells, out, *, jobs, fast, progress, echo) -> dict:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     plan = {"cells": [c.to_dict() for c in cells]}
@@ -345,10 +352,8 @@ def run_sweep(cells: list[Cell], out: str | os.PathLike, *, jobs: int = 1, fast:
         from ucgr import runner
 
         ctx = mp.get_context("spawn")
-        # XLA reads its flags when a process starts JAX: the workers start with the quick-compile ones.
-        with _environ(fast_compile_vars() if fast else {}), \
-                ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_worker_init,
-                                    initargs=(fast,)) as pool:
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_worker_init,
+                                 initargs=(fast,)) as pool:
             futs = {}
             for c, resume in todo:
                 futs[pool.submit(_worker_train, c.to_dict(), str(out / c.name), resume)] = c
