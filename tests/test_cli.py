@@ -47,6 +47,7 @@ BAD = [
     (["train", "--ucgr-subset", "1000"], "larger than the candidate batch"),
     (["train", "--success-radius", "0"], "success_radius must be > 0"),
     (["train", "--sa-encoder", "heads"], "needs a finite action set"),
+    (["train", "--eval-policy", "critic"], "needs a finite action set"),
     (["train", "--actor-random-goals", "1.5"], "actor_random_goals must be <= 1"),
     (["train", "--infonce", "backward"], "'forward', 'symmetric'"),
     (["train", "--actor-logit-cap", "-1"], "actor_logit_cap must be >= 0"),

@@ -275,3 +275,44 @@ def test_player_features_hand_checked():
     for a in (F, F, R):
         s = task.step(s, jnp.asarray(a))[0]
     assert list(np.nonzero(np.asarray(task.obs_features(s.obs))[8 * 8 * 21:])[0]) == [1, 8 + 3, 16 + 1]
+
+
+def test_critic_evaluation_policy_takes_the_best_action_of_f(tasks):
+    """--eval-policy critic acts by argmax_a f(s, a, g); Learner.q_all gives every action's f at once,
+    the same values as one encode_sa call per action."""
+    from ucgr.crl.learner import Learner
+    from ucgr.crl.networks import paired_energy
+
+    t = tasks["navix-empty", "substate"]
+    learner = Learner(Config(env="navix-empty", eval_policy="critic"), t)
+    state = learner.init(jax.random.PRNGKey(0))
+    obs = jax.vmap(t.reset)(jax.random.split(jax.random.PRNGKey(1), 3)).obs
+    goal = jnp.repeat(jnp.asarray(t.eval_goals["easy"][:1]), 3, 0)
+    q = np.asarray(learner.q_all(state.critic, obs, goal))
+    assert q.shape == (3, t.action_dim)
+    g_repr = learner.encode_g(state.critic, goal)
+    for a in range(t.action_dim):
+        sa = learner.encode_sa(state.critic, obs, jnp.full((3,), a))
+        np.testing.assert_allclose(q[:, a], np.asarray(paired_energy(sa, g_repr, learner.cfg.energy)), rtol=1e-5)
+
+
+def test_trainer_evaluates_the_critic_policy(tasks, monkeypatch):
+    """A trainer with eval_policy=critic acts by argmax_a of Learner.q_all. With q_all made to
+    prefer "forward", the evaluation walks east from the 5x5 start to the wall, two cells from the
+    goal; the untrained actor's greedy evaluation of the same carry stays at the start, four cells
+    away."""
+    from ucgr.train import make_train
+
+    cfg = Config(env="navix-empty-5x5", method="crl", num_envs=4, unroll_length=8,
+                 updates_per_round=2, batch_size=16, hidden=16, repr_dim=8, prefill_steps=64,
+                 buffer_size=1024, num_evals=1, eval_episodes=2, steps=64 + 2 * 32)
+    by_actor = make_train(cfg)
+    carry = jax.jit(by_actor.init)(jax.random.PRNGKey(0))
+    by_critic = make_train(cfg.replace(eval_policy="critic"))
+    monkeypatch.setattr(by_critic.learner, "q_all",
+                        lambda critic, obs, goal: jnp.broadcast_to(jax.nn.one_hot(F, 7), (obs.shape[0], 7)))
+    dist = {name: float(jax.jit(tr.evaluate)(carry)[1]["easy/distance"]) for name, tr in
+            (("actor", by_actor), ("critic", by_critic))}
+    assert dist["actor"] == pytest.approx(4.0)
+    n = by_critic.task.episode_length
+    assert dist["critic"] == pytest.approx((3 + 2 * (n - 1)) / n, rel=1e-5)   # 3 after one step, then 2

@@ -56,8 +56,9 @@ class Config:
     buffer_size: int = _s(1_000_000, "replay capacity in transitions (first in, first out)", lo=1)
     num_evals: int = _s(20, "evaluations during training (evenly spaced)", lo=1)
     eval_episodes: int = _s(128, "evaluation episodes per evaluation set", lo=1)
-    eval_policy: str = _s("greedy", "evaluation actions: the policy's mode (tanh of the mean; the most likely action) "
-                          "or samples from it", choices=("greedy", "sample"))
+    eval_policy: str = _s("greedy", "evaluation actions: the policy's mode (tanh of the mean; the most likely action), "
+                          "samples from it, or (discrete actions) the critic's best action argmax_a f(s, a, g)",
+                          choices=("greedy", "sample", "critic"))
     desired: str = _s("easy", "crl: the evaluation set it trains on", choices=EVAL_SETS)
     # --- contrastive RL ---------------------------------------------------------------------
     batch_size: int = _s(256, "critic/actor batch size (K)", lo=2)

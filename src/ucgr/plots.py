@@ -49,8 +49,11 @@ def curriculum_frame(trainer, picture: dict, path: Path, index: int):
     ax.set_ylim(ext[2], ext[3])
     ax.set_xticks([])
     ax.set_yticks([])
-    ax.set_title(f"{task.name} {cfg.method}: evaluation {index}", fontsize=9)
-    ax.legend(loc="lower left", fontsize=6, framealpha=0.7, bbox_to_anchor=(0, 1.04, 1, 0.2), ncol=3, mode="expand")
+    # The legend sits in a row above the maze, so the title is lifted clear of it; a grey legend
+    # background keeps the white "achieved" dots visible there.
+    ax.set_title(f"{task.name} {cfg.method}: evaluation {index}", fontsize=9, pad=20)
+    ax.legend(loc="lower left", fontsize=6, facecolor="0.6", framealpha=0.9, markerscale=1.5,
+              bbox_to_anchor=(0, 1.02, 1, 0.2), ncol=3, mode="expand")
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)

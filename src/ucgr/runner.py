@@ -150,8 +150,11 @@ def run(cfg: Config, seeds: Sequence[int] | None = None, progress: bool = True,
     place = _placement(cfg, trainer)
     keys = jax.vmap(jax.random.PRNGKey)(np.asarray(seeds, np.uint32))
     init = jax.jit(trainer.init_seeds)
-    chunk = jax.jit(jax.vmap(trainer.run_rounds, in_axes=(0, None, None)), static_argnums=2)
-    evaluate = jax.jit(jax.vmap(trainer.evaluate))
+    # The carry is donated: without that, the old and new training state (mostly the replay buffer)
+    # are alive together, twice the memory; a 19x19 FourRooms run with 3 seeds and a 1M buffer was
+    # killed for it on a 24 GiB machine.
+    chunk = jax.jit(jax.vmap(trainer.run_rounds, in_axes=(0, None, None)), static_argnums=2, donate_argnums=0)
+    evaluate = jax.jit(jax.vmap(trainer.evaluate), donate_argnums=0)
     finite = jax.jit(lambda c: {"parameters": jnp.all(jnp.array([jnp.all(jnp.isfinite(x)) for x in
                                                                  jax.tree.leaves((c.learner.critic, c.learner.actor, c.learner.log_alpha))])),
                                 **{k: jnp.all(jnp.isfinite(v)) for k, v in c.stats.items()}})

@@ -242,8 +242,12 @@ class Trainer:
         sets = ("easy", "hard")
         goals = jnp.concatenate([
             jnp.asarray(task.eval_goals[s], jnp.float32)[np.arange(n) % len(task.eval_goals[s])] for s in sets])
-        greedy = cfg.eval_policy == "greedy"
-        policy = lambda obs, g, k: self.learner.act(c.learner.actor, obs, g, k, deterministic=greedy)
+        if cfg.eval_policy == "critic":
+            # The exact maximiser the actor approximates: argmax_a f(s, a, g) (discrete actions only).
+            policy = lambda obs, g, k: jnp.argmax(self.learner.q_all(c.learner.critic, obs, g), -1)
+        else:
+            greedy = cfg.eval_policy == "greedy"
+            policy = lambda obs, g, k: self.learner.act(c.learner.actor, obs, g, k, deterministic=greedy)
         succ, dist, full = evaluation.rollout(task, policy, goals, k_eval)
         metrics = {}
         for i, s in enumerate(sets):

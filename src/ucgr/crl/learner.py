@@ -85,6 +85,11 @@ class Learner:
     def encode_g(self, critic, goal):
         return self.critic_net.apply(critic, self._goal_in(goal), method=Critic.encode_g)
 
+    def q_all(self, critic, obs, goal):
+        """f(s, a, g) for every discrete action: (N, A) for rows of obs and goals."""
+        sa_all = self.critic_net.apply(critic, self._obs_in(obs), method=Critic.encode_sa_all)
+        return paired_energy(sa_all, self.encode_g(critic, goal)[:, None, :], self.cfg.energy)
+
     def policy_out(self, actor, obs, goal):
         """The actor network's output: logits (discrete) or (mean, log_std)."""
         return self.actor_net.apply(actor, self._obs_in(obs), self._goal_in(goal))
@@ -113,16 +118,15 @@ class Learner:
     def actor_loss(self, actor, critic, log_alpha, batch: Batch, key):
         alpha = jnp.exp(log_alpha)
         goal = self.actor_goals(batch.goal)
-        g_repr = self.encode_g(critic, goal)
         if self.discrete:
             logits_pi = self.policy_out(actor, batch.obs, goal)
-            sa_all = self.critic_net.apply(critic, self._obs_in(batch.obs), method=Critic.encode_sa_all)
-            q_all = paired_energy(sa_all, g_repr[:, None, :], self.cfg.energy)   # (K, A)
-            loss, entropy = losses.discrete_actor_loss(q_all, logits_pi, alpha, self.cfg.discrete_actor)
+            loss, entropy = losses.discrete_actor_loss(self.q_all(critic, batch.obs, goal), logits_pi, alpha,
+                                                       self.cfg.discrete_actor)
         else:
             mean, log_std = self.policy_out(actor, batch.obs, goal)
             action, logp = gaussian_sample(mean, log_std, key)
-            q = paired_energy(self.encode_sa_raw(critic, batch.obs, action), g_repr, self.cfg.energy)
+            q = paired_energy(self.encode_sa_raw(critic, batch.obs, action), self.encode_g(critic, goal),
+                              self.cfg.energy)
             loss = losses.continuous_actor_loss(q, logp, alpha)
             entropy = -logp
         return loss, entropy
