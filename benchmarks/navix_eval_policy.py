@@ -14,24 +14,20 @@ from pathlib import Path
 
 import jax
 import numpy as np
-from flax import serialization
-
 from ucgr.config import read_run, saved_config
+from ucgr.runner import load_params
 from ucgr.train import make_train
 
 
 def evaluate_params(run_dir: Path, policy: str) -> dict:
     """{metric: (seeds,) array} of one evaluation of the run's final parameters under ``policy``."""
     saved, seeds = read_run(run_dir)
-    cfg = saved_config(saved).replace(eval_policy=policy, buffer_size=4 * saved.get("batch_size", 256),
-                                      prefill_steps=saved.get("batch_size", 256))
+    cfg = saved_config(saved)
+    cfg = cfg.replace(eval_policy=policy, buffer_size=4 * cfg.batch_size, prefill_steps=cfg.batch_size)
     trainer = make_train(cfg)
     keys = jax.vmap(jax.random.PRNGKey)(np.asarray(seeds, np.uint32))
     carry = jax.jit(jax.vmap(trainer.fresh))(keys)
-    ls = carry.learner
-    template = {"critic": ls.critic, "actor": ls.actor, "log_alpha": ls.log_alpha}
-    got = serialization.from_bytes(template, (run_dir / "params.msgpack").read_bytes())
-    carry = carry._replace(learner=ls._replace(critic=got["critic"], actor=got["actor"], log_alpha=got["log_alpha"]))
+    carry = carry._replace(learner=load_params(run_dir / "params.msgpack", carry.learner))
     _, metrics, _ = jax.jit(jax.vmap(trainer.evaluate))(carry)
     return {k: np.asarray(v) for k, v in metrics.items()}
 

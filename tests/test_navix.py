@@ -277,9 +277,9 @@ def test_player_features_hand_checked():
     assert list(np.nonzero(np.asarray(task.obs_features(s.obs))[8 * 8 * 21:])[0]) == [1, 8 + 3, 16 + 1]
 
 
-def test_critic_evaluation_policy_takes_the_best_action_of_f(tasks):
-    """--eval-policy critic acts by argmax_a f(s, a, g); Learner.q_all gives every action's f at once,
-    the same values as one encode_sa call per action."""
+def test_q_all_matches_one_encode_sa_call_per_action(tasks):
+    """Learner.q_all (what --eval-policy critic takes the argmax of) gives every action's f(s, a, g)
+    at once: the same values as one encode_sa call per action."""
     from ucgr.crl.learner import Learner
     from ucgr.crl.networks import paired_energy
 

@@ -75,6 +75,14 @@ def test_runner_writes_run_directory(tiny_cfg, tmp_path):
     from ucgr.plots import curriculum_gif
 
     assert curriculum_gif(d).is_file()
+    # params.msgpack reloads into a fresh learner state: the trained networks, not the fresh ones
+    from ucgr.runner import _save_params, load_params
+
+    fresh = jax.vmap(make_train(tiny_cfg.replace(method="ucgr")).fresh)(jnp.stack([jax.random.PRNGKey(5)]))
+    got = load_params(d / "params.msgpack", fresh.learner)
+    assert not np.allclose(_leaves(got.critic)[0], _leaves(fresh.learner.critic)[0])
+    _save_params(tmp_path / "again.msgpack", got)
+    assert (tmp_path / "again.msgpack").read_bytes() == (d / "params.msgpack").read_bytes()
 
 
 def test_a_run_too_big_for_memory_is_refused_before_compiling(tiny_cfg, tmp_path, monkeypatch):

@@ -257,13 +257,26 @@ def _placement(cfg: Config, trainer):
     return lambda carry: jax.device_put(carry, parallel.carry_shardings(carry, mesh, seed_axis=True))
 
 
+def _params(learner_state) -> dict:
+    """What params.msgpack holds: every seed's networks and temperature."""
+    return {"critic": learner_state.critic, "actor": learner_state.actor, "log_alpha": learner_state.log_alpha}
+
+
 def _save_params(path: Path, learner_state):
     from flax import serialization
 
-    state = {"critic": learner_state.critic, "actor": learner_state.actor, "log_alpha": learner_state.log_alpha}
     tmp = path.with_suffix(".tmp")
-    tmp.write_bytes(serialization.to_bytes(jax.device_get(state)))
+    tmp.write_bytes(serialization.to_bytes(jax.device_get(_params(learner_state))))
     os.replace(tmp, path)
+
+
+def load_params(path: Path, learner_state):
+    """``learner_state`` (shaped like the run's, e.g. a fresh one) with params.msgpack's networks and
+    temperature in place of its own."""
+    from flax import serialization
+
+    got = serialization.from_bytes(_params(learner_state), Path(path).read_bytes())
+    return learner_state._replace(**got)
 
 
 def _save_picture(trainer, out: Path, index: int, picture):

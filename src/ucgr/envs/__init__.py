@@ -48,10 +48,11 @@ def check_task(cfg) -> None:
             raise ConfigError(f"bad maze {cfg.maze}: {e}") from None
     elif cfg.maze:
         raise ConfigError(f"--maze is only for pointmaze-custom (got env {cfg.env})")
-    if cfg.sa_encoder == "heads" and not _navix_known(cfg.env):
-        raise ConfigError(f"--sa-encoder heads needs a finite action set; {cfg.env} has continuous actions")
-    if cfg.eval_policy == "critic" and not _navix_known(cfg.env):
-        raise ConfigError(f"--eval-policy critic needs a finite action set; {cfg.env} has continuous actions")
+    if not _navix_known(cfg.env):
+        for flag, used in (("--sa-encoder heads", cfg.sa_encoder == "heads"),
+                           ("--eval-policy critic", cfg.eval_policy == "critic")):
+            if used:
+                raise ConfigError(f"{flag} needs a finite action set; {cfg.env} has continuous actions")
 
 
 def make(name: str, goal: str = "substate", *, maze: str | None = None, success_radius: float = 0.25,
