@@ -14,8 +14,31 @@ def test_every_setting_and_default_in_readme():
 
 def test_ci_runs_the_readme_test_command():
     ci = (Path(__file__).resolve().parents[1] / ".ci" / "run").read_text()
-    cmd = 'python3 -m venv .venv && .venv/bin/pip install -e ".[test]" && .venv/bin/python -m pytest'
+    cmd = ('python3 -m venv .venv && .venv/bin/pip install -c requirements.lock -e ".[test]" && '
+           '.venv/bin/python -m pytest')
     assert cmd in README and cmd in ci
+
+
+def test_the_lock_pins_every_requirement_within_its_range():
+    """requirements.lock, which the README and CI install with, holds an exact version of every
+    runtime and test requirement, inside pyproject.toml's range (an upper bound on each)."""
+    import tomllib
+
+    from packaging.requirements import Requirement
+
+    root = Path(__file__).resolve().parents[1]
+    lock = {}
+    for line in (root / "requirements.lock").read_text().splitlines():
+        if line.strip() and not line.startswith("#"):
+            name, _, version = line.partition("==")
+            lock[name.lower().replace("_", "-")] = version.strip()
+    project = tomllib.loads((root / "pyproject.toml").read_text())["project"]
+    reqs = project["dependencies"] + project["optional-dependencies"]["test"]
+    for r in map(Requirement, reqs):
+        name = r.name.lower()
+        assert name in lock, f"{name} is not pinned in requirements.lock"
+        assert lock[name] in r.specifier, f"requirements.lock has {name} {lock[name]}, outside {r.specifier}"
+        assert any(s.operator in ("<", "<=", "==") for s in r.specifier), f"{name} has no upper bound"
 
 
 def test_every_figure_the_docs_show_or_name_is_in_the_repository():

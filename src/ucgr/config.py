@@ -41,9 +41,8 @@ class Config:
     maze: Optional[str] = _s(None, "text file with your own maze layout (pointmaze-custom)")
     success_radius: float = _s(0.25, "point maze: success if x-y within this many cells", lo=0.0, lo_open=True)
     episode_length: int = _s(0, "time limit per episode in steps (0: the task's default)", lo=0)
-    navix_obs: str = _s("onehot", "Navix: how the networks see the symbolic grid: each cell's entity, colour and "
-                        "state one-hot (with +player: also the player's row, column and direction one-hot), "
-                        "or each channel scaled to [0, 1]", choices=NAVIX_OBS)
+    navix_obs: str = _s("onehot", "Navix: the grid as each cell's entity, colour and state one-hot (+player: "
+                        "and the player's row, column, direction), or channels scaled to [0, 1]", choices=NAVIX_OBS)
     pipeline: str = _s("spring", "antmaze: Brax physics pipeline", choices=ANT_PIPELINES)
     # --- run --------------------------------------------------------------------------------
     method: str = _s("ucgr", "goal-selection strategy", choices=METHODS)
@@ -56,8 +55,8 @@ class Config:
     buffer_size: int = _s(1_000_000, "replay capacity in transitions (first in, first out)", lo=1)
     num_evals: int = _s(20, "evaluations during training (evenly spaced)", lo=1)
     eval_episodes: int = _s(128, "evaluation episodes per evaluation set", lo=1)
-    eval_policy: str = _s("greedy", "evaluation actions: the policy's mode (tanh of the mean; the most likely action), "
-                          "samples from it, or (discrete actions) the critic's best action argmax_a f(s, a, g)",
+    eval_policy: str = _s("greedy", "evaluation actions: the policy's mode, samples from it, or (discrete) the "
+                          "critic's best action argmax_a f(s, a, g)",
                           choices=("greedy", "sample", "critic"))
     desired: str = _s("easy", "crl: the evaluation set it trains on", choices=EVAL_SETS)
     # --- contrastive RL ---------------------------------------------------------------------
@@ -67,29 +66,28 @@ class Config:
     repr_dim: int = _s(64, "representation size of phi(s,a) and psi(g)", lo=1)
     energy: str = _s("l2", "critic energy f = E(phi, psi): negative L2 distance or dot product", choices=ENERGIES)
     layer_norm: bool = _s(False, "layer normalisation in the encoders")
-    sa_encoder: Optional[str] = _s(None, "how phi(s, a) takes the action: concatenated to the state, or one output head "
-                                   "per action on a state trunk (finite actions only; default: concat; discrete: heads)",
+    sa_encoder: Optional[str] = _s(None, "phi(s, a): action concatenated to the state, or one output head per action "
+                                   "(finite actions; default: concat; discrete: heads)",
                                    choices=SA_ENCODERS)
     critic_lr: Optional[float] = _s(None, "critic learning rate (default: 3e-4; discrete: 1e-3)", lo=0.0, lo_open=True)
     actor_lr: Optional[float] = _s(None, "actor learning rate (default: 3e-4; discrete: 1e-3)", lo=0.0, lo_open=True)
     alpha_lr: float = _s(3e-4, "entropy-temperature learning rate", lo=0.0, lo_open=True)
     gamma: Optional[float] = _s(None, "discount of the future-goal distribution (default: 0.99; discrete: 0.9)",
                                 lo=0.0, hi=1.0, lo_open=True)
-    infonce: Optional[str] = _s(None, "critic loss: InfoNCE over goals per state-action pair (eq. 5), or its average "
-                                "with InfoNCE over state-action pairs per goal (default: forward; discrete: "
-                                "symmetric)", choices=("forward", "symmetric"))
+    infonce: Optional[str] = _s(None, "critic loss: InfoNCE over goals (eq. 5), or its average with InfoNCE over "
+                                "state-action pairs (default: forward; discrete: symmetric)",
+                                choices=("forward", "symmetric"))
     logsumexp_coef: float = _s(0.1, "coefficient of the squared-logsumexp regulariser", lo=0.0)
     target_entropy: Optional[float] = _s(None, "entropy target (default: -action_dim; discrete: 0.5 log(actions))")
-    actor_random_goals: Optional[float] = _s(None, "fraction of the actor's batch whose goal is another row's positive "
-                                             "(eq. 7 draws goals independently of states) instead of its own future "
-                                             "state (default: 0; discrete: 0.5)", lo=0.0, hi=1.0)
-    discrete_actor: str = _s("expected", "discrete actor objective: E_pi[-f] - alpha H summed over the actions, or the "
-                             "cross-entropy to its minimiser softmax(f/alpha) (same optimum; its gradient does not "
-                             "vanish at a deterministic policy)", choices=("expected", "target"))
+    actor_random_goals: Optional[float] = _s(None, "fraction of the actor's batch given another row's goal (eq. 7 "
+                                             "draws goals independently of states; default: 0; discrete: 0.5)",
+                                             lo=0.0, hi=1.0)
+    discrete_actor: str = _s("expected", "discrete actor loss: E_pi[-f] - alpha H over the actions, or cross-entropy "
+                             "to its minimiser softmax(f/alpha)", choices=("expected", "target"))
     explore_eps: Optional[float] = _s(None, "training actions: probability of a uniformly random action instead of "
                                       "the policy's (default: 0; discrete: 0.2)", lo=0.0, hi=1.0)
-    actor_logit_cap: Optional[float] = _s(None, "discrete actor: soft cap on the policy logits, cap * tanh(logit / cap), "
-                                          "so the policy never becomes exactly one-hot (0: no cap; default: none; discrete: 4)", lo=0.0)
+    actor_logit_cap: Optional[float] = _s(None, "discrete actor: logits capped as cap * tanh(logit / cap) (0: no cap; "
+                                          "default: none; discrete: 4)", lo=0.0)
     alpha_init: Optional[float] = _s(None, "initial entropy temperature (default: 1.0; discrete: 0.05)", lo=0.0, lo_open=True)
     # --- goal strategies --------------------------------------------------------------------
     ucgr_candidates: str = _s("batch", "ucgr: score the last critic batch's positives, or a fresh buffer sample", choices=UCGR_CANDIDATES)

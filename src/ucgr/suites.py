@@ -120,23 +120,20 @@ def get(name: str) -> Suite:
 
 
 def budgets_markdown() -> str:
-    """The README's table of suites and budgets, generated from the definitions above."""
-    lines = ["| suite | paper | tasks | goal spaces | scale | seeds | env steps per seed | other settings |",
-             "|---|---|---|---|---|---|---|---|"]
+    """The README's table of suites and budgets (one row a suite), generated from the definitions above.
+    Every suite's ``smoke`` scale runs each cell for the minimum (see ``_smoke``)."""
+    lines = ["| suite | paper | tasks, goal spaces | `cpu` scale | `paper` scale |", "|---|---|---|---|---|"]
     for s in SUITES.values():
-        for scale in SCALES:
+        cols = []
+        for scale in ("cpu", "paper"):
             sc = s.scales[scale]
-            if sc.steps:
-                vals = sorted(set(sc.steps.values()))
-                steps = ", ".join(f"{t.split('-', 1)[1]} {_m(v)}" for t, v in sc.steps.items()) if len(vals) > 1 \
-                    else _m(vals[0])
-            else:
-                steps = f"{sc.settings.get('steps', 'default')}"
-            other = "smallest settings, quick compile" if scale == "smoke" else \
-                ", ".join(f"{k}={v}" for k, v in sc.settings.items()) or "defaults"
-            tasks = ", ".join(t.split("-", 1)[1] for t in s.tasks)
-            lines.append(f"| `{s.name}` | {s.figure} | {tasks} | {', '.join(s.goals)} | `{scale}` | {sc.seeds} | "
-                         f"{steps} | {other} |")
+            vals = sorted(set(sc.steps.values()))
+            steps = (", ".join(f"{t.split('-', 1)[1]} {_m(v)}" for t, v in sc.steps.items()) if len(vals) > 1
+                     else _m(vals[0]))
+            other = ", ".join(f"{k}={v}" for k, v in sc.settings.items())
+            cols.append(f"{sc.seeds} seeds; {steps}" + (f"; {other}" if other else ""))
+        tasks = ", ".join(t.split("-", 1)[1] for t in s.tasks)
+        lines.append(f"| `{s.name}` | {s.figure} | {tasks}; {', '.join(s.goals)} | {cols[0]} | {cols[1]} |")
     return "\n".join(lines)
 
 

@@ -48,6 +48,11 @@ def check_task(cfg) -> None:
             raise ConfigError(f"bad maze {cfg.maze}: {e}") from None
     elif cfg.maze:
         raise ConfigError(f"--maze is only for pointmaze-custom (got env {cfg.env})")
+    family = cfg.env.partition("-")[0]
+    if family in ("antmaze", "navix"):
+        from ucgr.deps import check_family
+
+        check_family(family)
     if not _navix_known(cfg.env):
         for flag, used in (("--sa-encoder heads", cfg.sa_encoder == "heads"),
                            ("--eval-policy critic", cfg.eval_policy == "critic")):

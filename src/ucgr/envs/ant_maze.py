@@ -111,13 +111,17 @@ def load_system(layout: Layout, pipeline: str):
         raise ValueError(f"pipeline must be one of {PIPELINES}, got {pipeline!r}")
     import mujoco
 
-    # MJX prints "Failed to import warp" on import when the optional Warp backend is absent.
-    with contextlib.redirect_stdout(io.StringIO()):
-        from brax.io import mjcf
+    from ucgr.deps import broken_build
 
-    with warnings.catch_warnings():  # "Brax System ... not actively being maintained"
-        warnings.filterwarnings("ignore", message="Brax System", category=UserWarning)
-        sys = mjcf.loads(maze_xml(layout))
+    try:
+        # MJX prints "Failed to import warp" on import when the optional Warp backend is absent.
+        with contextlib.redirect_stdout(io.StringIO()):
+            from brax.io import mjcf
+        with warnings.catch_warnings():  # "Brax System ... not actively being maintained"
+            warnings.filterwarnings("ignore", message="Brax System", category=UserWarning)
+            sys = mjcf.loads(maze_xml(layout))
+    except (ImportError, AttributeError, TypeError) as e:  # e.g. Brax 0.14 reading a field mujoco 4.1 dropped
+        raise broken_build("antmaze", e) from None
     if pipeline in ("spring", "positional"):
         sys = sys.tree_replace({"opt.timestep": 0.005})
     if pipeline == "positional":
