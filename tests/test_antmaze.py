@@ -25,28 +25,27 @@ TINY = dict(method="crl", num_envs=4, unroll_length=4, updates_per_round=2, batc
 
 
 @pytest.mark.parametrize("maze", MAZES)
-def test_every_wall_cell_has_a_box_at_its_centre_and_no_free_cell_has_one(maze):
+def test_merged_wall_boxes_cover_exactly_the_wall_cells(maze):
+    """The walls are fewer boxes than wall cells, fixed to the world, 2 m high, and a point of the
+    plane lies in a box exactly when the cell it falls in is a wall (points sampled over the grid)."""
     import mujoco
 
     lay = BUILTIN[maze]
     model = mujoco.MjModel.from_xml_string(ant_maze.maze_xml(lay))
-    boxes = {}
-    for g in range(model.ngeom):
-        if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX:
-            assert model.geom_bodyid[g] == 0, "walls are fixed to the world"
-            boxes[g] = model.geom_pos[g].copy()
+    boxes = [g for g in range(model.ngeom) if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX]
+    assert all(model.geom_bodyid[g] == 0 for g in boxes), "walls are fixed to the world"
+    assert len(boxes) == len(ant_maze.wall_boxes(lay)) < int(np.sum(lay.walls))
+    pos = np.array([model.geom_pos[g] for g in boxes])
+    size = np.array([model.geom_size[g] for g in boxes])
+    np.testing.assert_allclose(pos[:, 2], ant_maze.WALL_HEIGHT / 2)
+    np.testing.assert_allclose(size[:, 2], ant_maze.WALL_HEIGHT / 2)
     cell = ant_maze.CELL
-    centres = set()
-    for g, (x, y, z) in boxes.items():
-        i, j = x / cell, y / cell
-        assert i == round(i) and j == round(j), f"box {g} at ({x}, {y}) is not at a cell centre"
-        centres.add((int(round(i)), int(round(j))))
-        np.testing.assert_allclose(model.geom_size[g], [cell / 2, cell / 2, ant_maze.WALL_HEIGHT / 2])
-        assert z == pytest.approx(ant_maze.WALL_HEIGHT / 2)
-    walls = {(i, j) for i in range(lay.height) for j in range(lay.width) if lay.walls[i, j]}
-    assert len(boxes) == len(walls) == len(centres)
-    assert centres == walls
-    assert not centres & set(lay.free_cells)
+    rng = np.random.default_rng(0)
+    pts = rng.uniform([-cell / 2, -cell / 2], [cell * (lay.height - 0.5), cell * (lay.width - 0.5)], (20000, 2))
+    inside = np.all(np.abs(pts[:, None, :] - pos[None, :, :2]) < size[None, :, :2], axis=-1)   # (points, boxes)
+    assert inside.sum(1).max() <= 1, "boxes overlap"
+    ij = np.round(pts / cell).astype(int)
+    np.testing.assert_array_equal(inside.any(1), lay.walls[ij[:, 0], ij[:, 1]])
 
 
 def test_walls_collide_with_torso_and_feet_and_not_with_the_floor():
@@ -233,3 +232,27 @@ def test_brax_is_imported_only_when_an_ant_task_is_built():
             "validate(Config(env='antmaze-hardest', goal='full', pipeline='mjx')); "
             "assert 'brax' not in sys.modules and 'mujoco' not in sys.modules")
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_an_ant_thrown_at_a_merged_wall_is_stopped_by_it():
+    """The spring pipeline's ant, started at R = cell (1, 1) of the U maze with its torso moving at
+    8 m/s towards the wall row i = 0 (whose face is at x = 2 m; sliding friction alone would stop it
+    about 3 m on), comes within 1.5 m of the face and stays on the free side for 2 s; the torso
+    follows the same path to 1e-3 m as with one box per wall cell (the walls are the same)."""
+    import jax
+    import jax.numpy as jnp
+
+    def torso_path(merge):
+        sys, pipe, n_frames = ant_maze.load_system(BUILTIN["u"], "spring", merge)
+        q = jnp.asarray(sys.init_q).at[:2].set(jnp.array([4.0, 4.0]))
+        qd = jnp.zeros(sys.qd_size()).at[0].set(-8.0)
+
+        def step(ps, _):
+            ps = jax.lax.fori_loop(0, n_frames, lambda _, p: pipe.step(sys, p, jnp.zeros(8)), ps)
+            return ps, ps.q[:3]
+
+        return np.asarray(jax.jit(lambda: jax.lax.scan(step, pipe.init(sys, q, qd), None, length=40)[1])())
+
+    merged = torso_path(True)
+    assert 2.0 < merged[:, 0].min() < 3.5, merged[:, 0].min()
+    np.testing.assert_allclose(merged, torso_path(False), atol=1e-3)

@@ -306,13 +306,22 @@ def test_trainer_evaluates_the_critic_policy(tasks, monkeypatch):
     cfg = Config(env="navix-empty-5x5", method="crl", num_envs=4, unroll_length=8,
                  updates_per_round=2, batch_size=16, hidden=16, repr_dim=8, prefill_steps=64,
                  buffer_size=1024, num_evals=1, eval_episodes=2, steps=64 + 2 * 32)
-    by_actor = make_train(cfg)
+    by_actor = make_train(cfg.replace(eval_policy="greedy"))
     carry = jax.jit(by_actor.init)(jax.random.PRNGKey(0))
     by_critic = make_train(cfg.replace(eval_policy="critic"))
     monkeypatch.setattr(by_critic.learner, "q_all",
                         lambda critic, obs, goal: jnp.broadcast_to(jax.nn.one_hot(F, 7), (obs.shape[0], 7)))
-    dist = {name: float(jax.jit(tr.evaluate)(carry)[1]["easy/distance"]) for name, tr in
-            (("actor", by_actor), ("critic", by_critic))}
+    metrics = {name: jax.jit(tr.evaluate)(carry)[1] for name, tr in (("actor", by_actor), ("critic", by_critic),
+                                                                       ("default", make_train(cfg)))}
+    dist = {name: float(m["easy/distance"]) for name, m in metrics.items()}
     assert dist["actor"] == pytest.approx(4.0)
     n = by_critic.task.episode_length
     assert dist["critic"] == pytest.approx((3 + 2 * (n - 1)) / n, rel=1e-5)   # 3 after one step, then 2
+    # Beside a non-greedy evaluation, the greedy figures of the same parameters; greedy alone has none.
+    assert float(metrics["critic"]["easy/distance_greedy"]) == pytest.approx(4.0)
+    assert "easy/success_greedy" not in metrics["actor"]
+    # The discrete default samples from the policy (the paper's proportion over parallel agents): the
+    # untrained policy's samples leave the start, where its greedy action does not.
+    assert make_train(cfg).cfg.eval_policy == "sample"
+    assert float(metrics["default"]["easy/distance_greedy"]) == pytest.approx(4.0)
+    assert dist["default"] != pytest.approx(4.0)

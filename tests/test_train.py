@@ -71,6 +71,14 @@ def test_runner_writes_run_directory(tiny_cfg, tmp_path):
         assert (d / f).is_file(), f
     lines = (d / "metrics.csv").read_text().splitlines()
     assert len(lines) == 1 + tiny_cfg.num_evals
+    # config.json keeps the settings as given and records the update ratio they resolved to
+    import json
+
+    saved = json.loads((d / "config.json").read_text())
+    steps_per_update = tiny_cfg.num_envs * tiny_cfg.unroll_length / tiny_cfg.updates_per_round
+    assert saved["resolved"]["env_steps_per_update"] == steps_per_update
+    assert saved["resolved"]["eval_policy"] == "greedy" and saved["eval_policy"] is None
+    assert json.loads((d / "summary.json").read_text())["env_steps_per_update"] == steps_per_update
     assert len(list((d / "curriculum").glob("eval_*.png"))) == tiny_cfg.num_evals
     from ucgr.plots import curriculum_gif
 
@@ -95,3 +103,20 @@ def test_a_run_too_big_for_memory_is_refused_before_compiling(tiny_cfg, tmp_path
     with pytest.raises(ConfigError, match="lower --buffer-size"):
         runner.run(tiny_cfg, progress=False, run_dir=tmp_path / "r")
     assert not (tmp_path / "r" / "metrics.csv").exists()
+
+
+def test_update_ratio_defaults_follow_the_task_family():
+    """--updates-per-round left unset takes its family's default; the paper scale of every suite
+    runs JaxGCRL's ratio (one update per 16 env steps); a value given is kept."""
+    from ucgr import suites
+    from ucgr.config import FAMILY_DEFAULTS, PAPER_STEPS_PER_UPDATE, Config, ratio_text, resolve
+
+    for env, discrete in (("pointmaze-u", False), ("antmaze-u", False), ("navix-empty", True)):
+        cfg = resolve(Config(env=env), discrete)
+        assert cfg.updates_per_round == FAMILY_DEFAULTS["updates_per_round"][env.split("-")[0]]
+        assert resolve(Config(env=env, updates_per_round=3), discrete).updates_per_round == 3
+    assert ratio_text(resolve(Config(env="pointmaze-u", updates_per_round=64), False)).endswith(
+        "1 update per 64 env steps")
+    for suite in suites.SUITES.values():
+        paper = Config(**suite.scale("paper").settings)
+        assert paper.steps_per_round / paper.updates_per_round == PAPER_STEPS_PER_UPDATE, suite.name

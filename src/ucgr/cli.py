@@ -231,6 +231,11 @@ def envs():
                        f"episode {t.episode_length} steps; {desc}")
     click.echo("other Navix sizes: " + ", ".join(n for n in __import__("ucgr.envs.navix_tasks", fromlist=["names"]).names()
                                                  if n not in TASKS))
+    from ucgr.config import Config, ratio_text, resolve
+
+    click.echo("default update ratio per family (--updates-per-round; the paper: 1 update per 16 env steps):")
+    for fam, discrete in (("pointmaze", False), ("antmaze", False), ("navix", True)):
+        click.echo(f"  {fam:10s} {ratio_text(resolve(Config(env=fam + '-u'), discrete))}")
 
 
 @cli.command()

@@ -50,13 +50,16 @@ class Config:
     seed: int = _s(0, "random seed", lo=0)
     num_envs: int = _s(256, "parallel training environments", lo=1)
     unroll_length: int = _s(16, "environment steps per env between rounds of updates", lo=1)
-    updates_per_round: int = _s(16, "gradient updates per round", lo=1)
+    updates_per_round: Optional[int] = _s(None, "gradient updates per round of num_envs x unroll_length env steps "
+                                          "(default: pointmaze 16, antmaze 256, navix 256; the paper: 1 per 16 "
+                                          "env steps)", lo=1)
     prefill_steps: int = _s(25_600, "environment steps of random actions before learning (Alg. 1, line 2)", lo=0)
     buffer_size: int = _s(1_000_000, "replay capacity in transitions (first in, first out)", lo=1)
     num_evals: int = _s(20, "evaluations during training (evenly spaced)", lo=1)
     eval_episodes: int = _s(128, "evaluation episodes per evaluation set", lo=1)
-    eval_policy: str = _s("greedy", "evaluation actions: the policy's mode, samples from it, or (discrete) the "
-                          "critic's best action argmax_a f(s, a, g)",
+    eval_policy: Optional[str] = _s(None, "evaluation actions: the policy's mode, samples from it, or (discrete) "
+                                    "the critic's best action argmax_a f(s, a, g) (default: greedy; discrete: sample, "
+                                    "with the greedy figures beside it)",
                           choices=("greedy", "sample", "critic"))
     desired: str = _s("easy", "crl: the evaluation set it trains on", choices=EVAL_SETS)
     # --- contrastive RL ---------------------------------------------------------------------
@@ -148,7 +151,22 @@ ACTION_SPACE_DEFAULTS = {
     "explore_eps": (0.0, 0.2),
     "alpha_init": (1.0, 0.05),
     "actor_logit_cap": (None, 4.0),
+    # A deterministic gridworld with one fixed layout makes every greedy evaluation episode the same, so
+    # greedy success is 0 or 1; sampled actions make it the paper's proportion over parallel agents.
+    "eval_policy": ("greedy", "sample"),
 }
+
+# Settings whose default (None) depends on the task family (the part of the task name before "-").
+# The update ratio is chosen per family by measured time to success on the CPU (README).
+FAMILY_DEFAULTS = {
+    "updates_per_round": {"pointmaze": 16, "antmaze": 256, "navix": 256},
+}
+# JaxGCRL's CRL, the paper's backbone: about one update of batch 256 per 16 environment steps.
+PAPER_STEPS_PER_UPDATE = 16
+
+
+def family(env: str) -> str:
+    return env.partition("-")[0]
 
 
 def for_actions(cfg: "Config", name: str, discrete: bool):
@@ -162,7 +180,25 @@ def resolve(cfg: "Config", discrete: bool) -> "Config":
     """``cfg`` with every setting of ``ACTION_SPACE_DEFAULTS`` left unset given its value for this
     action space. The trainer and the learner work on the resolved copy; a run's ``config.json``
     keeps what the user set."""
-    return cfg.replace(**{name: for_actions(cfg, name, discrete) for name in ACTION_SPACE_DEFAULTS})
+    kw = {name: for_actions(cfg, name, discrete) for name in ACTION_SPACE_DEFAULTS}
+    for name, by_family in FAMILY_DEFAULTS.items():
+        if getattr(cfg, name) is None:
+            kw[name] = by_family[family(cfg.env)]
+    return cfg.replace(**kw)
+
+
+def resolved_summary(cfg: "Config") -> dict:
+    """What a run's config.json records beside the settings: every task-dependent setting's value for
+    this run (``cfg`` resolved) and the update ratio."""
+    out = {name: getattr(cfg, name) for name in (*ACTION_SPACE_DEFAULTS, *FAMILY_DEFAULTS)}
+    out["env_steps_per_update"] = cfg.steps_per_round / cfg.updates_per_round
+    return out
+
+
+def ratio_text(cfg: "Config") -> str:
+    """'256 updates per round of 256 envs x 16 steps: 1 update per 16 env steps' (``cfg`` resolved)."""
+    return (f"{cfg.updates_per_round} updates per round of {cfg.num_envs} envs x {cfg.unroll_length} steps: "
+            f"1 update per {cfg.steps_per_round / cfg.updates_per_round:g} env steps")
 
 
 # Settings whose default for discrete (Navix) tasks changed what a run does when they were added:
@@ -193,6 +229,7 @@ def read_run(run_dir) -> tuple[dict, list] | None:
     if not p.is_file():
         return None
     saved = json.loads(p.read_text())
+    saved.pop("resolved", None)   # written for the reader (resolved_summary), not a setting
     seeds = saved.pop("seeds", [saved.get("seed", 0)])
     return saved, seeds
 

@@ -18,7 +18,7 @@ from typing import Sequence
 import jax
 import numpy as np
 
-from ucgr.config import Config, ConfigError, validate
+from ucgr.config import Config, ConfigError, ratio_text, resolved_summary, validate
 
 
 @dataclass
@@ -143,10 +143,11 @@ def run(cfg: Config, seeds: Sequence[int] | None = None, progress: bool = True,
     seeds = list(seeds) if seeds is not None else [cfg.seed]
     out = Path(run_dir or cfg.run_dir or default_run_dir(cfg))
     out.mkdir(parents=True, exist_ok=True)
-    if not resume:
-        (out / "config.json").write_text(json.dumps({**cfg.to_dict(), "seeds": seeds}, indent=2) + "\n")
-
     trainer = make_train(cfg)
+    resolved = resolved_summary(trainer.cfg)
+    if not resume:
+        (out / "config.json").write_text(json.dumps({**cfg.to_dict(), "seeds": seeds, "resolved": resolved},
+                                                    indent=2) + "\n")
     place = _placement(cfg, trainer)
     keys = jax.vmap(jax.random.PRNGKey)(np.asarray(seeds, np.uint32))
     init = jax.jit(trainer.init_seeds)
@@ -178,6 +179,7 @@ def run(cfg: Config, seeds: Sequence[int] | None = None, progress: bool = True,
     if not resume:
         carry = jax.block_until_ready(place(init(keys)))
     bar.update(done_steps)
+    bar.write(f"{cfg.env} {cfg.method}: {ratio_text(trainer.cfg)}")
     if resume:
         bar.write(f"resumed from {found.name}: evaluation {e0}, chunk {q0}")
     poison = int(os.environ.get(_POISON_ENV, "0"))
@@ -236,6 +238,7 @@ def run(cfg: Config, seeds: Sequence[int] | None = None, progress: bool = True,
     _save_params(out / "params.msgpack", carry.learner)
     summary = {"wall_time": result.wall_time, "time_to_first_update": result.compile_time,
                "env_steps": result.env_steps, "steps_per_sec": sps, "seeds": seeds,
+               "env_steps_per_update": resolved["env_steps_per_update"],
                "final": {k: v for k, v in result.rows[-1].items() if "/" in k}}
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     return result

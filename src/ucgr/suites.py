@@ -53,6 +53,13 @@ class Suite:
         return self.scales[name]
 
 
+def _paper_ratio() -> dict:
+    """The paper's update ratio (JaxGCRL's CRL: one update per 16 env steps) at the default sizes."""
+    from ucgr.config import PAPER_STEPS_PER_UPDATE, Config
+
+    return dict(updates_per_round=Config().steps_per_round // PAPER_STEPS_PER_UPDATE)
+
+
 _METHODS = ("crl", "ucgr", "mega")
 _MAZES = ("u", "big", "hardest")
 _NAVIX = ("navix-empty", "navix-fourrooms", "navix-doorkey", "navix-keycorridor-s3r2", "navix-keycorridor-s3r3")
@@ -70,7 +77,7 @@ def _ant(goal):
         "smoke": _smoke(),
         "cpu": Scale(seeds=3, settings=dict(num_evals=10), steps={t: 1_000_000 for t in steps},
                      note="a short look only: the ant is far slower than the point mass on a CPU"),
-        "paper": Scale(seeds=3, settings=dict(num_evals=50), steps=steps,
+        "paper": Scale(seeds=3, settings=dict(num_evals=50, **_paper_ratio()), steps=steps,
                        note="3 seeds as in the paper; the paper's text states 50M steps reached on AntMaze-U, "
                             "not its total budget: 50M/100M/100M is our reading of its figures"),
     }
@@ -84,7 +91,7 @@ SUITES = {
             "smoke": _smoke(),
             "cpu": Scale(seeds=3, settings=dict(num_evals=20),
                          steps={"pointmaze-u": 2_000_000, "pointmaze-big": 3_000_000, "pointmaze-hardest": 4_000_000}),
-            "paper": Scale(seeds=3, settings=dict(num_evals=50),
+            "paper": Scale(seeds=3, settings=dict(num_evals=50, **_paper_ratio()),
                            steps={"pointmaze-u": 10_000_000, "pointmaze-big": 20_000_000,
                                   "pointmaze-hardest": 30_000_000}),
         },
@@ -104,7 +111,7 @@ SUITES = {
             "cpu": Scale(seeds=3, settings=dict(num_evals=10, num_envs=32, prefill_steps=8192),
                          steps={"navix-empty": 500_000, "navix-fourrooms": 1_000_000, "navix-doorkey": 1_000_000,
                                 "navix-keycorridor-s3r2": 1_000_000, "navix-keycorridor-s3r3": 1_000_000}),
-            "paper": Scale(seeds=3, settings=dict(num_evals=50), steps={t: 50_000_000 for t in _NAVIX},
+            "paper": Scale(seeds=3, settings=dict(num_evals=50, **_paper_ratio()), steps={t: 50_000_000 for t in _NAVIX},
                            note="3 seeds as in the paper; the paper does not state its Navix budget: 50M is ours"),
         },
         "the five Navix tasks of the paper, one evaluation goal each (easy = hard)"),

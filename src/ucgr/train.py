@@ -235,27 +235,26 @@ class Trainer:
         return c
 
     def evaluate(self, c: Carry):
-        """The policy (greedy by default) on the easy and hard sets; returns (carry, metrics, picture)."""
+        """The policy (``eval_policy``) on the easy and hard sets; returns (carry, metrics, picture)."""
         cfg, task = self.cfg, self.task
         key, k_eval, k_pic = jax.random.split(c.key, 3)
         n = cfg.eval_episodes
         sets = ("easy", "hard")
         goals = jnp.concatenate([
             jnp.asarray(task.eval_goals[s], jnp.float32)[np.arange(n) % len(task.eval_goals[s])] for s in sets])
-        if cfg.eval_policy == "critic":
-            # The exact maximiser the actor approximates: argmax_a f(s, a, g) (discrete actions only).
-            policy = lambda obs, g, k: jnp.argmax(self.learner.q_all(c.learner.critic, obs, g), -1)
-        else:
-            greedy = cfg.eval_policy == "greedy"
-            policy = lambda obs, g, k: self.learner.act(c.learner.actor, obs, g, k, deterministic=greedy)
-        succ, dist, full = evaluation.rollout(task, policy, goals, k_eval)
+        policies = {"": self._eval_policy(c, cfg.eval_policy)}
+        if task.discrete and cfg.eval_policy != "greedy":
+            # The greedy figures beside the sampled ones (e.g. easy/success_greedy): one more rollout.
+            policies["_greedy"] = self._eval_policy(c, "greedy")
         metrics = {}
-        for i, s in enumerate(sets):
-            sl = slice(i * n, (i + 1) * n)
-            for k, v in evaluation.episode_metrics(succ[:, sl], dist[:, sl]).items():
-                metrics[f"{s}/{k}"] = v
-            if task.full_distance is not None:
-                metrics[f"{s}/full_distance"] = jnp.mean(full[:, sl])
+        for suffix, policy in policies.items():
+            succ, dist, full = evaluation.rollout(task, policy, goals, k_eval)
+            for i, s in enumerate(sets):
+                sl = slice(i * n, (i + 1) * n)
+                for k, v in evaluation.episode_metrics(succ[:, sl], dist[:, sl]).items():
+                    metrics[f"{s}/{k}{suffix}"] = v
+                if task.full_distance is not None:
+                    metrics[f"{s}/full_distance{suffix}"] = jnp.mean(full[:, sl])
         nu = jnp.maximum(c.stats["n"], 1.0)
         for k, v in c.stats.items():
             if k != "n":
@@ -272,6 +271,13 @@ class Trainer:
         c = c._replace(key=key, stats=self._zero_stats(),
                        cmd=c.cmd._replace(count=jnp.zeros((), jnp.int32), dist_sum=jnp.zeros(()), dist_sq=jnp.zeros(())))
         return c, metrics, picture
+
+    def _eval_policy(self, c: Carry, kind: str):
+        """policy(obs, goals, key) -> actions for evaluation: greedy, sampled, or (discrete actions)
+        the exact maximiser the actor approximates, argmax_a f(s, a, g)."""
+        if kind == "critic":
+            return lambda obs, g, k: jnp.argmax(self.learner.q_all(c.learner.critic, obs, g), -1)
+        return lambda obs, g, k: self.learner.act(c.learner.actor, obs, g, k, deterministic=kind == "greedy")
 
     def _picture(self, c: Carry, key):
         """What the curriculum looked like: achieved goals, recent commands, the strategy's score."""

@@ -2,8 +2,8 @@
 
 World coordinates follow :mod:`ucgr.envs.layouts` with cell size ``CELL`` = 4 m: the centre of cell
 ``(i, j)`` is ``(x, y) = (4 i, 4 j)``, so the pictures, the coverage count and the point mass all
-share one layout module. Every wall cell ``#`` becomes one fixed box of 4 x 4 x 2 m centred on the
-cell (its centre at height 1 m); free cells have none.
+share one layout module. The wall cells ``#`` become fixed boxes 2 m high that cover exactly them,
+one box per straight run of walls (``wall_boxes``); free cells have none.
 
 The model is Brax's own ``ant.xml`` (read from the installed package) with the boxes added and
 collision bits set so that the torso and the four feet touch the walls, the feet touch the floor,
@@ -65,11 +65,38 @@ class AntState(NamedTuple):
 
 
 def wall_name(i: int, j: int) -> str:
+    """The box whose top-left cell is ``(i, j)``."""
     return f"wall_{i}_{j}"
 
 
-def maze_xml(layout: Layout) -> str:
-    """Brax's ant.xml with one box per wall cell of ``layout`` (see the module docstring)."""
+def wall_boxes(layout: Layout) -> list[tuple[int, int, int, int]]:
+    """The wall cells as few boxes (i, j, rows, cols) that cover exactly them, without overlap.
+
+    Greedy: from each uncovered wall cell in row-major order, the longest run of wall cells to the
+    right, then as many rows down as the whole run is wall. One box per straight wall instead of
+    one per cell means far fewer foot-wall contact pairs at every physics substep.
+    """
+    walls = np.asarray(layout.walls, bool)
+    covered = np.zeros_like(walls)
+    boxes = []
+    for i in range(walls.shape[0]):
+        for j in range(walls.shape[1]):
+            if not walls[i, j] or covered[i, j]:
+                continue
+            w = 1
+            while j + w < walls.shape[1] and walls[i, j + w] and not covered[i, j + w]:
+                w += 1
+            h = 1
+            while i + h < walls.shape[0] and walls[i + h, j:j + w].all() and not covered[i + h, j:j + w].any():
+                h += 1
+            covered[i:i + h, j:j + w] = True
+            boxes.append((i, j, h, w))
+    return boxes
+
+
+def maze_xml(layout: Layout, merge_walls: bool = True) -> str:
+    """Brax's ant.xml with ``layout``'s walls as boxes: merged (``wall_boxes``), or one per wall cell
+    (``merge_walls=False``, kept to measure what merging saves: benchmarks/ant_walls.py)."""
     from etils import epath
 
     path = epath.resource_path("brax") / "envs/assets/ant.xml"
@@ -90,20 +117,19 @@ def maze_xml(layout: Layout) -> str:
     floor = world.find("geom[@name='floor']")
     half = CELL * (max(layout.height, layout.width) + 2)
     floor.set("size", f"{half:g} {half:g} 40")
-    walls = layout.walls
-    for i in range(layout.height):
-        for j in range(layout.width):
-            if walls[i, j]:
-                x, y = layout.cell_center(i, j, CELL)
-                ET.SubElement(world, "geom", {
-                    "name": wall_name(i, j), "type": "box",
-                    "pos": f"{x:g} {y:g} {WALL_HEIGHT / 2:g}",
-                    "size": f"{CELL / 2:g} {CELL / 2:g} {WALL_HEIGHT / 2:g}",
-                    "contype": "2", "conaffinity": "0", "rgba": "0.55 0.45 0.35 1"})
+    cells = [(i, j, 1, 1) for i, j in zip(*np.nonzero(layout.walls))]
+    for i, j, h, w in (wall_boxes(layout) if merge_walls else cells):
+        # cell (i, j) is centred at (CELL i, CELL j): the box spans cells i..i+h-1 and j..j+w-1
+        x, y = layout.cell_center(i + (h - 1) / 2, j + (w - 1) / 2, CELL)
+        ET.SubElement(world, "geom", {
+            "name": wall_name(i, j), "type": "box",
+            "pos": f"{x:g} {y:g} {WALL_HEIGHT / 2:g}",
+            "size": f"{CELL * h / 2:g} {CELL * w / 2:g} {WALL_HEIGHT / 2:g}",
+            "contype": "2", "conaffinity": "0", "rgba": "0.55 0.45 0.35 1"})
     return ET.tostring(root, encoding="unicode")
 
 
-def load_system(layout: Layout, pipeline: str):
+def load_system(layout: Layout, pipeline: str, merge_walls: bool = True):
     """The Brax System for ``layout`` with the per-pipeline settings Brax's ant uses.
 
     Returns (sys, pipeline module, frames per environment step)."""
@@ -119,7 +145,7 @@ def load_system(layout: Layout, pipeline: str):
             from brax.io import mjcf
         with warnings.catch_warnings():  # "Brax System ... not actively being maintained"
             warnings.filterwarnings("ignore", message="Brax System", category=UserWarning)
-            sys = mjcf.loads(maze_xml(layout))
+            sys = mjcf.loads(maze_xml(layout, merge_walls))
     except (ImportError, AttributeError, TypeError) as e:  # e.g. Brax 0.14 reading a field mujoco 4.1 dropped
         raise broken_build("antmaze", e) from None
     if pipeline in ("spring", "positional"):
@@ -151,12 +177,13 @@ def make_ant_maze(
     episode_length: Optional[int] = None,
     pipeline: str = "spring",
     name: Optional[str] = None,
+    merge_walls: bool = True,
 ) -> Task:
     """The ant task on ``layout``; see the module docstring."""
     if goal not in GOAL_SPACES:
         raise ValueError(f"ant maze goal space must be one of {GOAL_SPACES}, got {goal!r}")
     episode_length = int(episode_length or EPISODE_LENGTH)
-    sys, pipe, n_frames = load_system(layout, pipeline)
+    sys, pipe, n_frames = load_system(layout, pipeline, merge_walls)
     init_q = jnp.asarray(sys.init_q, jnp.float32)                 # standing pose at the origin
     si, sj = layout.start
     start_xy = np.array(layout.cell_center(si, sj, CELL), np.float32)
