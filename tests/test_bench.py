@@ -16,3 +16,4 @@ def test_bench_writes_figures(tmp_path):
     for part in ("acting", "updates", "evaluate", "train/seeds=1", "train/seeds=2"):
         assert r[part]["per_sec"] > 0 and r[part]["reps"] == 2 and r[part]["compile_s"] > 0, part
     assert res["memory"]["host_peak_rss_mib"] > 0
+    assert r["env_steps_per_update"] == 16 * 8 / 2

@@ -51,7 +51,7 @@ BAD = [
     (["train", "--actor-random-goals", "1.5"], "actor_random_goals must be <= 1"),
     (["train", "--infonce", "backward"], "'forward', 'symmetric'"),
     (["train", "--actor-logit-cap", "-1"], "actor_logit_cap must be >= 0"),
-    (["train", "--env", "navix-empty", "--navix-obs", "pixels"], "'onehot', 'onehot+player', 'scaled'"),
+    (["train", "--env", "navix-empty", "--navix-obs", "pixels"], "'onehot', 'onehot+player', 'compact', 'scaled'"),
     (["train", "--gamma", "1.0"], "gamma must be < 1"),
     (["train", "--bogus-flag", "1"], "No such option"),
     (["train", "--config", "/nonexistent.toml"], "config file not found"),

@@ -1,9 +1,9 @@
 """Learning outcomes within a step budget (not timings).
 
 The CI checks: `crl` on pointmaze-u for 1M environment steps (about a minute here) reaches at
-least half of the easy goals, and `ucgr` on navix-empty (8x8) reaches the goal greedily within 160k
-steps. The slow checks are the README's documented point-maze budget and Navix Empty 5x5 over three
-seeds. Each trains through `ucgr train` in a process of its own, compiled as a user's run is.
+least half of the easy goals, and `crl` and `ucgr` on navix-empty (8x8), three seeds each, all end
+at success >= 0.9 within 120k steps. The slow checks are the README's documented point-maze budget,
+ten ucgr seeds on navix-empty, and Navix Empty 5x5 over three seeds. Each trains through `ucgr train` in a process of its own, compiled as a user's run is.
 """
 
 import json
@@ -38,19 +38,25 @@ def test_documented_budget_pointmaze_u(tmp_path, user_environ):
     assert rows[-1]["easy/success"] >= 0.8, rows[-1]
 
 
-def test_ucgr_greedy_navix_empty_8x8_in_ci_budget(tmp_path, user_environ):
-    """The issue's check: ucgr on navix-empty (8x8), greedy evaluation, reaches success >= 0.9
-    within a step budget that trains in under two minutes here (160k steps, 32 environments,
-    about 85 s; every evaluation episode is the same, so success is 0 or 1).
+@pytest.mark.parametrize("method", ["crl", "ucgr"])
+def test_navix_empty_three_seeds_at_the_defaults(tmp_path, user_environ, method):
+    """At the defaults (compact input, 1 update per 16 env steps, sampled evaluation), three seeds
+    vmapped in one run all end at success >= 0.9 on navix-empty (8x8) within 120k steps per seed
+    (about 100 s here). Measured at 300k steps: both methods had all three seeds at 1.0 from the
+    first evaluation (74k) on (docs/results.md)."""
+    rows = train(tmp_path, user_environ, seeds=3, env="navix-empty", method=method, steps=120_000, num_evals=3,
+                 eval_episodes=16)
+    last = {r["seed"]: r["easy/success"] for r in rows if r["eval"] == 3}
+    assert len(last) == 3 and all(v >= 0.9 for v in last.values()), last
 
-    This is one seed's outcome, not a rate. Seeds 0 to 9, each trained alone at these settings:
-    7 reached the goal (seed 1 at 122k and 141k steps); seeds 0, 3 and 5 did not within 160k
-    (README, *Navix status*). A fixed seed on the CPU replays exactly, so the test fails when a
-    change breaks what got this run there."""
-    rows = train(tmp_path, user_environ, env="navix-empty", method="ucgr", num_envs=32, prefill_steps=8192,
-                 buffer_size=250_000, eval_episodes=2, num_evals=8, steps=8192 + 8 * 37 * 32 * 16, seed=1)
-    best = max(r["easy/success"] for r in rows)
-    assert best >= 0.9, [(r["env_steps"], r["easy/success"]) for r in rows]
+
+@pytest.mark.slow
+def test_ucgr_navix_empty_ten_seeds(tmp_path, user_environ):
+    """Ten ucgr seeds at the defaults, vmapped: at least nine end at success >= 0.9 (150k steps)."""
+    rows = train(tmp_path, user_environ, seeds=10, env="navix-empty", method="ucgr", steps=150_000, num_evals=3,
+                 eval_episodes=32)
+    last = {r["seed"]: r["easy/success"] for r in rows if r["eval"] == 3}
+    assert sum(v >= 0.9 for v in last.values()) >= 9, last
 
 
 @pytest.mark.slow
@@ -58,9 +64,11 @@ def test_ucgr_greedy_navix_empty_5x5_most_seeds(tmp_path, user_environ):
     """Greedy (deterministic) evaluation on Navix Empty 5x5: at least two of three ucgr seeds reach
     the goal (success 1.0) at some evaluation within 100k steps. Measured here: seeds 0 and 2 did
     (at 53k and from 64k on), seed 1 did not. Pinned to the discrete settings it was measured with
-    (before the discrete defaults of gamma, InfoNCE direction, width and learning rates)."""
+    (before the discrete defaults of gamma, InfoNCE direction, width, learning rates, input coding,
+    update ratio and evaluation policy)."""
     rows = train(tmp_path, user_environ, seeds=3, env="navix-empty-5x5", method="ucgr", num_envs=32,
                  prefill_steps=8192, eval_episodes=8, num_evals=8, steps=100_000, gamma=0.99, infonce="forward",
-                 hidden=256, critic_lr=3e-4, actor_lr=3e-4, actor_logit_cap=0.0, explore_eps=0.1, seed=0)
+                 hidden=256, critic_lr=3e-4, actor_lr=3e-4, actor_logit_cap=0.0, explore_eps=0.1, seed=0,
+                 eval_policy="greedy", navix_obs="onehot", updates_per_round=16)
     best = {s: max(r["easy/success"] for r in rows if r["seed"] == s) for s in (0, 1, 2)}
     assert sum(v >= 0.9 for v in best.values()) >= 2, best

@@ -246,7 +246,7 @@ def test_jit_vmap_and_trainer_style_rollout(tasks):
 def test_onehot_features_of_the_empty_start(tasks):
     """The networks' one-hot view: 21 units a cell, exactly one per channel; the start cell (1, 1)
     holds the player (tag 10) facing east (state 0); (0, 0) is a grey wall (tag 2, colour 5)."""
-    task = tasks["navix-empty", "substate"]
+    task = envs.make("navix-empty", "substate", navix_obs="onehot")
     obs = task.reset(jax.random.PRNGKey(0)).obs
     f = np.asarray(task.obs_features(obs)).reshape(8, 8, 21)
     assert f.shape == (8, 8, 21) and np.all(f.sum(-1) == 3)
@@ -325,3 +325,24 @@ def test_trainer_evaluates_the_critic_policy(tasks, monkeypatch):
     assert make_train(cfg).cfg.eval_policy == "sample"
     assert float(metrics["default"]["easy/distance_greedy"]) == pytest.approx(4.0)
     assert dist["default"] != pytest.approx(4.0)
+
+
+def test_compact_features_code_what_changes_along_the_doorkey_solution():
+    """--navix-obs compact: along DoorKey's scripted solution, the player's one-hot cell is its
+    decoded cell, the key's one-hot cell is where the key lies until it is picked up and zeros after,
+    and the door's state goes locked -> open when toggled. 42 units instead of the grid's 1,344."""
+    t = envs.make("navix-doorkey", "substate", navix_obs="compact")
+    H, W = t.layout.height, t.layout.width
+    obs = np.asarray(nt.replay("navix-doorkey", DOORKEY_SOLUTION)[0])
+    f = np.asarray(jax.jit(t.obs_features)(obs))
+    assert f.shape == (len(DOORKEY_SOLUTION), H + W + 4 + 3 + H + W + 3)
+    sub = np.asarray(jax.jit(t.goal_of)(obs))
+    np.testing.assert_array_equal(f[:, :H].argmax(1), sub[:, 0])
+    np.testing.assert_array_equal(f[:, H:H + W].argmax(1), sub[:, 1])
+    np.testing.assert_array_equal(f[:, H + W + 4:H + W + 7], sub[:, 2:5])   # holds nothing / key / ball
+    key = f[:, H + W + 7:H + W + 7 + H + W]
+    picked = DOORKEY_SOLUTION.index(PICK)
+    assert key[:picked].sum(1).tolist() == [2.0] * picked and key[picked:].sum() == 0
+    door = f[:, -3:].argmax(1)            # 0 open, 1 closed, 2 locked
+    toggled = DOORKEY_SOLUTION.index(TOGGLE)
+    assert set(door[:toggled]) == {2} and set(door[toggled:]) == {0}

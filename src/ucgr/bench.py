@@ -14,7 +14,7 @@ from typing import Sequence
 import jax
 import jax.numpy as jnp
 
-from ucgr.config import Config, validate
+from ucgr.config import Config, ratio_text, validate
 from ucgr.crl import buffer as replay
 
 
@@ -90,7 +90,7 @@ def _cases(cfg: Config, rounds: int, seeds: Sequence[int], parts: bool):
              jax.jit(jax.vmap(tr.run_rounds, in_axes=(0, None, None)), static_argnums=2))
         cases.append(_Case(f"{cfg.method}/train/seeds={n}", f, c, n * rounds * cfg.steps_per_round,
                            lambda i: (i * rounds, rounds)))
-    return cases, init_s
+    return cases, init_s, cfg
 
 
 def peak_memory() -> dict:
@@ -108,8 +108,10 @@ def bench(cfg: Config, methods: Sequence[str] | None = None, seeds: Sequence[int
     all_cases, results = [], {"config": validate(cfg).to_dict(), "device": str(jax.devices()[0]),
                                "rounds_per_call": rounds, "rounds_per_eval": cfg.rounds_per_eval, "methods": {}}
     for m in methods:
-        cases, init_s = _cases(cfg.replace(method=m), rounds, seeds, parts)
-        results["methods"][m] = {"init_and_prefill_s": init_s}
+        cases, init_s, resolved = _cases(cfg.replace(method=m), rounds, seeds, parts)
+        results["methods"][m] = {"init_and_prefill_s": init_s,
+                                 "env_steps_per_update": resolved.steps_per_round / resolved.updates_per_round}
+        echo(f"{m}: {ratio_text(resolved)}")
         all_cases += cases
         echo(f"compiled {m}: " + ", ".join(f"{c.name.split('/', 1)[1]} {c.compile_s:.1f}s" for c in cases))
     for _ in range(reps):

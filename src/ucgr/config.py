@@ -18,7 +18,7 @@ GOAL_SPACES = ("substate", "full")
 ENERGIES = ("l2", "dot")
 EVAL_SETS = ("easy", "hard")
 UCGR_CANDIDATES = ("batch", "buffer")
-NAVIX_OBS = ("onehot", "onehot+player", "scaled")
+NAVIX_OBS = ("onehot", "onehot+player", "compact", "scaled")
 SA_ENCODERS = ("concat", "heads")
 ANT_PIPELINES = ("mjx", "generalized", "positional", "spring")
 
@@ -41,8 +41,8 @@ class Config:
     maze: Optional[str] = _s(None, "text file with your own maze layout (pointmaze-custom)")
     success_radius: float = _s(0.25, "point maze: success if x-y within this many cells", lo=0.0, lo_open=True)
     episode_length: int = _s(0, "time limit per episode in steps (0: the task's default)", lo=0)
-    navix_obs: str = _s("onehot", "Navix: the grid as each cell's entity, colour and state one-hot (+player: "
-                        "and the player's row, column, direction), or channels scaled to [0, 1]", choices=NAVIX_OBS)
+    navix_obs: str = _s("compact", "Navix network input: what changes in the fixed layout, one-hot (compact); "
+                        "every cell one-hot (onehot; +player: and the player's cell); the raw grid (scaled)", choices=NAVIX_OBS)
     pipeline: str = _s("spring", "antmaze: Brax physics pipeline", choices=ANT_PIPELINES)
     # --- run --------------------------------------------------------------------------------
     method: str = _s("ucgr", "goal-selection strategy", choices=METHODS)
@@ -50,16 +50,14 @@ class Config:
     seed: int = _s(0, "random seed", lo=0)
     num_envs: int = _s(256, "parallel training environments", lo=1)
     unroll_length: int = _s(16, "environment steps per env between rounds of updates", lo=1)
-    updates_per_round: Optional[int] = _s(None, "gradient updates per round of num_envs x unroll_length env steps "
-                                          "(default: pointmaze 16, antmaze 256, navix 256; the paper: 1 per 16 "
-                                          "env steps)", lo=1)
+    updates_per_round: Optional[int] = _s(None, "updates per round of num_envs x unroll_length env steps (default: "
+                                          "pointmaze 16, antmaze 256, navix 256)", lo=1)
     prefill_steps: int = _s(25_600, "environment steps of random actions before learning (Alg. 1, line 2)", lo=0)
     buffer_size: int = _s(1_000_000, "replay capacity in transitions (first in, first out)", lo=1)
     num_evals: int = _s(20, "evaluations during training (evenly spaced)", lo=1)
     eval_episodes: int = _s(128, "evaluation episodes per evaluation set", lo=1)
-    eval_policy: Optional[str] = _s(None, "evaluation actions: the policy's mode, samples from it, or (discrete) "
-                                    "the critic's best action argmax_a f(s, a, g) (default: greedy; discrete: sample, "
-                                    "with the greedy figures beside it)",
+    eval_policy: Optional[str] = _s(None, "evaluation actions: the policy's mode, samples, or (discrete) argmax_a "
+                                    "f(s, a, g) (default: greedy; discrete: sample, greedy beside it)",
                           choices=("greedy", "sample", "critic"))
     desired: str = _s("easy", "crl: the evaluation set it trains on", choices=EVAL_SETS)
     # --- contrastive RL ---------------------------------------------------------------------
@@ -77,18 +75,18 @@ class Config:
     alpha_lr: float = _s(3e-4, "entropy-temperature learning rate", lo=0.0, lo_open=True)
     gamma: Optional[float] = _s(None, "discount of the future-goal distribution (default: 0.99; discrete: 0.9)",
                                 lo=0.0, hi=1.0, lo_open=True)
-    infonce: Optional[str] = _s(None, "critic loss: InfoNCE over goals (eq. 5), or its average with InfoNCE over "
-                                "state-action pairs (default: forward; discrete: symmetric)",
+    infonce: Optional[str] = _s(None, "critic loss: InfoNCE over goals (eq. 5), or averaged with its transpose "
+                                "(default: forward; discrete: symmetric)",
                                 choices=("forward", "symmetric"))
     logsumexp_coef: float = _s(0.1, "coefficient of the squared-logsumexp regulariser", lo=0.0)
     target_entropy: Optional[float] = _s(None, "entropy target (default: -action_dim; discrete: 0.5 log(actions))")
-    actor_random_goals: Optional[float] = _s(None, "fraction of the actor's batch given another row's goal (eq. 7 "
-                                             "draws goals independently of states; default: 0; discrete: 0.5)",
+    actor_random_goals: Optional[float] = _s(None, "fraction of the actor's batch given another row's goal "
+                                             "(default: 0; discrete: 0.5)",
                                              lo=0.0, hi=1.0)
     discrete_actor: str = _s("expected", "discrete actor loss: E_pi[-f] - alpha H over the actions, or cross-entropy "
                              "to its minimiser softmax(f/alpha)", choices=("expected", "target"))
-    explore_eps: Optional[float] = _s(None, "training actions: probability of a uniformly random action instead of "
-                                      "the policy's (default: 0; discrete: 0.2)", lo=0.0, hi=1.0)
+    explore_eps: Optional[float] = _s(None, "training actions: probability of a uniform random action (default: 0; "
+                                      "discrete: 0.2)", lo=0.0, hi=1.0)
     actor_logit_cap: Optional[float] = _s(None, "discrete actor: logits capped as cap * tanh(logit / cap) (0: no cap; "
                                           "default: none; discrete: 4)", lo=0.0)
     alpha_init: Optional[float] = _s(None, "initial entropy temperature (default: 1.0; discrete: 0.05)", lo=0.0, lo_open=True)
@@ -97,7 +95,7 @@ class Config:
     ucgr_subset: int = _s(16, "ucgr: candidates each starting environment takes the argmin over", lo=1)
     mega_kde_samples: int = _s(10_000, "mega: achieved goals the KDE is fitted on", lo=2)
     mega_candidates: int = _s(500, "mega: candidate goals per starting environment", lo=1)
-    mega_pool: int = _s(2048, "mega: achieved goals scored at each refit (candidates are drawn from them)", lo=1)
+    mega_pool: int = _s(2048, "mega: achieved goals scored at each refit (the candidates' source)", lo=1)
     mega_bandwidth: float = _s(0.1, "mega: KDE bandwidth on standardised goals", lo=0.0, lo_open=True)
     mega_refit_every: int = _s(16, "mega: refit the KDE every this many rounds", lo=1)
     mega_q_cutoff: Optional[float] = _s(None, "mega: drop candidates whose critic value from the start is below this")

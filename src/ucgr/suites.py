@@ -106,9 +106,7 @@ SUITES = {
         "navix", "Fig. 4", _NAVIX, ("substate",), _METHODS,
         {
             "smoke": _smoke(),
-            # 32 environments: every Navix measurement in README/docs was made with them (more updates
-            # per environment step than 256).
-            "cpu": Scale(seeds=3, settings=dict(num_evals=10, num_envs=32, prefill_steps=8192),
+            "cpu": Scale(seeds=3, settings=dict(num_evals=10),
                          steps={"navix-empty": 500_000, "navix-fourrooms": 1_000_000, "navix-doorkey": 1_000_000,
                                 "navix-keycorridor-s3r2": 1_000_000, "navix-keycorridor-s3r3": 1_000_000}),
             "paper": Scale(seeds=3, settings=dict(num_evals=50, **_paper_ratio()), steps={t: 50_000_000 for t in _NAVIX},

@@ -239,7 +239,9 @@ class Trainer:
         cfg, task = self.cfg, self.task
         key, k_eval, k_pic = jax.random.split(c.key, 3)
         n = cfg.eval_episodes
-        sets = ("easy", "hard")
+        # Where the two sets are one (Navix), evaluate once and report it under both names.
+        one_set = np.array_equal(task.eval_goals["easy"], task.eval_goals["hard"])
+        sets = ("easy",) if one_set else ("easy", "hard")
         goals = jnp.concatenate([
             jnp.asarray(task.eval_goals[s], jnp.float32)[np.arange(n) % len(task.eval_goals[s])] for s in sets])
         policies = {"": self._eval_policy(c, cfg.eval_policy)}
@@ -255,6 +257,8 @@ class Trainer:
                     metrics[f"{s}/{k}{suffix}"] = v
                 if task.full_distance is not None:
                     metrics[f"{s}/full_distance{suffix}"] = jnp.mean(full[:, sl])
+        if one_set:
+            metrics.update({"hard/" + k[len("easy/"):]: v for k, v in list(metrics.items())})
         nu = jnp.maximum(c.stats["n"], 1.0)
         for k, v in c.stats.items():
             if k != "n":

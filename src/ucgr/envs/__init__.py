@@ -61,7 +61,7 @@ def check_task(cfg) -> None:
 
 
 def make(name: str, goal: str = "substate", *, maze: str | None = None, success_radius: float = 0.25,
-         episode_length: int = 0, navix_obs: str = "onehot", pipeline: str = "spring") -> Task:
+         episode_length: int = 0, navix_obs: str = "compact", pipeline: str = "spring") -> Task:
     """Build a task by name. ``episode_length=0`` keeps the task's own default."""
     from ucgr.config import Config
 

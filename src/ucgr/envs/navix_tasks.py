@@ -612,7 +612,7 @@ def _decoder(b: _Built):
     return decode
 
 
-OBS_CODINGS = ("onehot", "onehot+player", "scaled")
+OBS_CODINGS = ("onehot", "onehot+player", "compact", "scaled")
 
 
 def _cell_codes(obs, H: int, W: int):
@@ -641,14 +641,37 @@ def player_features(obs, H: int, W: int):
                             jax.nn.one_hot(direction, 4)], axis=-1)
 
 
+def compact_features(obs, b: "_Built"):
+    """What changes in a task's one fixed layout, one-hot (``navix_obs="compact"``): the player's
+    row, column and direction, what it holds, the key's and the ball's row and column (zeros while
+    held; only where the task has them) and each door's state (open, closed, locked; a player in
+    the doorway counts as open). 23 units on Empty 8x8 and 45 on FourRooms instead of the grid's
+    1,344 and 7,581: the walls, the same in every state, are left out."""
+    H, W = b.H, b.W
+    g = _cell_codes(obs, H, W)
+    tag, state = g[..., 0], g[..., 2]
+    parts = [player_features(obs, H, W), jax.nn.one_hot(_decoder(b)(obs)[..., 2:5].argmax(-1), 3)]
+    for present, t in ((b.has_key, TAG_KEY), (b.has_ball, TAG_BALL)):
+        if present:
+            here = tag == t
+            cell = jnp.argmax(here, axis=-1)
+            on = jnp.any(here, axis=-1, keepdims=True).astype(jnp.float32)
+            parts += [jax.nn.one_hot(cell // W, H) * on, jax.nn.one_hot(cell % W, W) * on]
+    for r, c in b.door_cells:
+        i = r * W + c
+        parts.append(jax.nn.one_hot(jnp.where(tag[..., i] == TAG_PLAYER, 0, state[..., i]), 3))
+    return jnp.concatenate(parts, axis=-1)
+
+
 def make_navix(name: str, goal: str = "substate", *, layout_seed: int = 0,
-               episode_length: Optional[int] = None, obs_coding: str = "onehot") -> Task:
+               episode_length: Optional[int] = None, obs_coding: str = "compact") -> Task:
     """Build the Navix task ``name`` (see :func:`names`) in goal space ``goal``.
 
     ``layout_seed`` picks the one fixed layout (``PRNGKey(layout_seed)`` for Navix's reset);
     ``episode_length`` defaults to MiniGrid's value for the task (module docstring);
     ``obs_coding`` is what the networks see of the grid: ``"onehot"`` (:func:`onehot_features`),
-    ``"onehot+player"`` (that and :func:`player_features`) or ``"scaled"`` (the observation itself).
+    ``"onehot+player"`` (that and :func:`player_features`), ``"compact"`` (:func:`compact_features`)
+    or ``"scaled"`` (the observation itself).
     """
     if obs_coding not in OBS_CODINGS:
         raise ValueError(f"obs_coding must be one of {OBS_CODINGS}, got {obs_coding!r}")
@@ -730,6 +753,8 @@ def make_navix(name: str, goal: str = "substate", *, layout_seed: int = 0,
         features = lambda x: onehot_features(x, H, W)
     elif obs_coding == "onehot+player":
         features = lambda x: jnp.concatenate([onehot_features(x, H, W), player_features(x, H, W)], -1)
+    elif obs_coding == "compact":
+        features = lambda x: compact_features(x, b)
     else:
         features = None
     return Task(
