@@ -107,8 +107,8 @@ SUITES = {
         {
             "smoke": _smoke(),
             "cpu": Scale(seeds=3, settings=dict(num_evals=10),
-                         steps={"navix-empty": 500_000, "navix-fourrooms": 1_000_000, "navix-doorkey": 1_000_000,
-                                "navix-keycorridor-s3r2": 1_000_000, "navix-keycorridor-s3r3": 1_000_000}),
+                         steps={"navix-empty": 200_000, "navix-fourrooms": 300_000, "navix-doorkey": 300_000,
+                                "navix-keycorridor-s3r2": 300_000, "navix-keycorridor-s3r3": 300_000}),
             "paper": Scale(seeds=3, settings=dict(num_evals=50, **_paper_ratio()), steps={t: 50_000_000 for t in _NAVIX},
                            note="3 seeds as in the paper; the paper does not state its Navix budget: 50M is ours"),
         },
