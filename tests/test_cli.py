@@ -70,6 +70,18 @@ def test_bad_input_is_one_line_exit_2(capsys, no_training, argv, needle):
     assert "Traceback" not in err
 
 
+@pytest.mark.parametrize("argv,needle", [
+    (["train", "--run-dir", "/proc/forbidden", "--steps", "200000", "--num-evals", "2"], "cannot write the run directory"),
+    (["sweep", "--env", "pointmaze-u", "--method", "crl", "--out", "/proc/forbidden"], "cannot write the sweep folder"),
+], ids=["train", "sweep"])
+def test_an_unwritable_output_folder_is_one_line_exit_2_before_compiling(capsys, monkeypatch, argv, needle):
+    import ucgr.train
+
+    monkeypatch.setattr(ucgr.train, "make_train", lambda *a, **k: (_ for _ in ()).throw(AssertionError("compiled")))
+    code, err = _run(capsys, argv)
+    assert code == 2 and len(err.strip().splitlines()) == 1 and needle in err, err
+
+
 BAD_FILES = [
     ("x.toml", "learning_rate = 0.1\n", "unknown setting 'learning_rate'"),
     ("x.toml", "critc_lr = 0.1\n", "did you mean 'critic_lr'"),

@@ -120,3 +120,27 @@ def test_update_ratio_defaults_follow_the_task_family():
     for suite in suites.SUITES.values():
         paper = Config(**suite.scale("paper").settings)
         assert paper.steps_per_round / paper.updates_per_round == PAPER_STEPS_PER_UPDATE, suite.name
+
+
+def test_goal_diversity_of_scripted_commands():
+    """distinct_goals and top_goal_share on a hand-counted list: goals a, a, a, b, c, b (6 commands,
+    3 distinct, the most common 3 of 6), with two unused slots holding a fourth goal."""
+    from ucgr.evaluate import goal_diversity
+
+    a, b, c, d = [0.0, 1.0], [2.0, 1.0], [1.0, 2.0], [5.0, 5.0]
+    goals = jnp.array([a, a, a, b, c, b, d, d])
+    valid = jnp.array([1, 1, 1, 1, 1, 1, 0, 0], bool)
+    distinct, top = goal_diversity(goals, valid)
+    assert float(distinct) == 3 and float(top) == pytest.approx(0.5)
+    distinct, top = goal_diversity(goals, jnp.zeros(8, bool))
+    assert float(distinct) == 0 and float(top) == 0
+
+
+def test_curriculum_diversity_of_a_run(tiny_cfg):
+    """crl on pointmaze-u commands goals from its 6-cell easy set: at most 6 distinct, the most common
+    at least a sixth of the commands (8-step episodes, so that episodes start in every interval)."""
+    trainer = make_train(tiny_cfg.replace(episode_length=8))
+    _, metrics = jax.jit(trainer.train)(jax.random.PRNGKey(0))
+    distinct = np.asarray(metrics["curriculum/distinct_goals"])
+    top = np.asarray(metrics["curriculum/top_goal_share"])
+    assert np.all((distinct >= 1) & (distinct <= 6)) and np.all(top >= 1 / 6 - 1e-6) and np.all(top <= 1)

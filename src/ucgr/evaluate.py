@@ -39,3 +39,22 @@ def rollout(task, policy, goals, key):
 
     _, out = jax.lax.scan(step, env, jax.random.split(k_act, task.episode_length))
     return out
+
+
+def goal_diversity(goals, valid):
+    """How greedy a curriculum is: the number of distinct commanded goals among ``goals`` (L, D) where
+    ``valid`` (L,) is set, and the share of them on the single most common one.
+
+    Rows are compared exactly (the strategies command stored goals, so a repeat is an exact copy),
+    through a fixed random projection: equal rows always match, distinct ones collide with
+    negligible probability.
+    """
+    L = goals.shape[0]
+    proj = jax.random.normal(jax.random.PRNGKey(0), (goals.shape[-1],), jnp.float32)
+    h = jnp.where(valid, goals.astype(jnp.float32) @ proj, jnp.inf)
+    h = jnp.sort(h)
+    n = jnp.sum(valid)
+    new = jnp.concatenate([jnp.ones(1, bool), h[1:] != h[:-1]]) & (jnp.arange(L) < n)
+    seg = jnp.cumsum(new) - 1
+    counts = jax.ops.segment_sum((jnp.arange(L) < n).astype(jnp.float32), seg, num_segments=L)
+    return jnp.sum(new).astype(jnp.float32), jnp.max(counts) / jnp.maximum(n, 1)

@@ -42,7 +42,8 @@ def curriculum_frame(trainer, picture: dict, path: Path, index: int):
     n = int(picture["commanded_n"])
     if n > 0:
         cmd = xy(picture["commanded"][:n])
-        ax.scatter(cmd[:, 1], cmd[:, 0], s=10, c="red", marker="x", lw=0.8, zorder=4, label=f"commanded ({n})")
+        label = f"commanded ({n}; {int(picture['distinct'])} distinct, top {100 * float(picture['top_share']):.0f}%)"
+        ax.scatter(cmd[:, 1], cmd[:, 0], s=10, c="red", marker="x", lw=0.8, zorder=4, label=label)
     st = task.start_xy
     ax.scatter([st[1]], [st[0]], s=60, c="orange", marker="*", zorder=5, label="start")
     ax.set_xlim(ext[0], ext[1])

@@ -127,6 +127,19 @@ def _check_memory(cfg: Config, carry_shape, n_seeds: int) -> None:
             f"lower --buffer-size or --num-seeds")
 
 
+def writable_dir(path, what: str) -> Path:
+    """``path`` created if need be and checked writable, or a one-line ConfigError (before compiling)."""
+    out = Path(path)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".ucgr-write-test"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as e:
+        raise ConfigError(f"cannot write the {what} {out}: {e.strerror or e}") from None
+    return out
+
+
 def run(cfg: Config, seeds: Sequence[int] | None = None, progress: bool = True,
         run_dir: str | os.PathLike | None = None, resume: bool = False) -> RunResult:
     """Train ``seeds`` (default: cfg.seed) of one configuration together, vmapped.
@@ -141,8 +154,7 @@ def run(cfg: Config, seeds: Sequence[int] | None = None, progress: bool = True,
 
     cfg = validate(cfg)
     seeds = list(seeds) if seeds is not None else [cfg.seed]
-    out = Path(run_dir or cfg.run_dir or default_run_dir(cfg))
-    out.mkdir(parents=True, exist_ok=True)
+    out = writable_dir(run_dir or cfg.run_dir or default_run_dir(cfg), "run directory")
     trainer = make_train(cfg)
     resolved = resolved_summary(trainer.cfg)
     if not resume:

@@ -296,8 +296,9 @@ def run_sweep(cells: list[Cell], out: str | os.PathLike, *, jobs: int = 1, fast:
 
 
 def _run_sweep(cells, out, *, jobs, fast, progress, echo) -> dict:
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    from ucgr.runner import writable_dir
+
+    out = writable_dir(out, "sweep folder")
     plan = {"cells": [c.to_dict() for c in cells]}
     (out / "sweep.json").write_text(json.dumps(plan, indent=2) + "\n")
     status = Status(out, cells)

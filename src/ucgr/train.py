@@ -268,10 +268,15 @@ class Trainer:
         metrics["curriculum/goal_dist_mean"] = mean
         metrics["curriculum/goal_dist_std"] = jnp.sqrt(jnp.maximum(c.cmd.dist_sq / cnt - mean ** 2, 0.0))
         metrics["curriculum/goals_commanded"] = c.cmd.count.astype(jnp.float32)
+        # Over the interval's last CMD_LOG commands (the ring's newest entries).
+        age = (c.cmd.ptr - 1 - jnp.arange(CMD_LOG)) % CMD_LOG
+        distinct, top = evaluation.goal_diversity(c.cmd.goals, age < jnp.minimum(c.cmd.count, CMD_LOG))
+        metrics["curriculum/distinct_goals"] = distinct
+        metrics["curriculum/top_goal_share"] = top
         mask = jnp.asarray(self.goal_cell_mask)
         metrics["curriculum/coverage"] = jnp.sum(c.visited & mask) / jnp.maximum(jnp.sum(mask), 1)
         metrics["env_steps"] = c.env_steps
-        picture = self._picture(c, k_pic)
+        picture = {**self._picture(c, k_pic), "distinct": distinct, "top_share": top}
         c = c._replace(key=key, stats=self._zero_stats(),
                        cmd=c.cmd._replace(count=jnp.zeros((), jnp.int32), dist_sum=jnp.zeros(()), dist_sq=jnp.zeros(())))
         return c, metrics, picture
