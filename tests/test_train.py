@@ -144,3 +144,21 @@ def test_curriculum_diversity_of_a_run(tiny_cfg):
     distinct = np.asarray(metrics["curriculum/distinct_goals"])
     top = np.asarray(metrics["curriculum/top_goal_share"])
     assert np.all((distinct >= 1) & (distinct <= 6)) and np.all(top >= 1 / 6 - 1e-6) and np.all(top <= 1)
+
+
+def test_a_run_whose_checkpoints_cannot_fit_on_disk_is_refused_before_compiling(tiny_cfg, tmp_path, monkeypatch):
+    """The run folder's free space must hold --keep-checkpoints checkpoints and the one being written
+    (each the size of the training state); otherwise one ConfigError naming the sizes, no rows."""
+    import shutil
+    from collections import namedtuple
+
+    import pytest
+
+    from ucgr import runner
+    from ucgr.config import ConfigError
+
+    usage = namedtuple("usage", "total used free")
+    monkeypatch.setattr(shutil, "disk_usage", lambda p: usage(1 << 30, 1 << 30, 1 << 10))   # 1 KiB free
+    with pytest.raises(ConfigError, match=r"not enough disk for the checkpoints: checkpoints: .* each, 2 kept"):
+        runner.run(tiny_cfg, progress=False, run_dir=tmp_path / "r")
+    assert not (tmp_path / "r" / "metrics.csv").exists()

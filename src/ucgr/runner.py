@@ -114,10 +114,33 @@ def _physical_memory() -> int | None:
         return None
 
 
-def _check_memory(cfg: Config, carry_shape, n_seeds: int) -> None:
+def _state_bytes(carry_shape) -> int:
+    """Bytes of the training state (what a checkpoint holds), from its shapes alone."""
+    return sum(int(np.prod(x.shape)) * x.dtype.itemsize for x in jax.tree.leaves(carry_shape))
+
+
+def _gib(n: int) -> str:
+    return f"{n / 2 ** 30:.2f} GiB" if n >= 2 ** 27 else f"{n / 2 ** 20:.1f} MiB"
+
+
+def _check_disk(cfg: Config, need_one: int, out: Path) -> str:
+    """Refuse, before compiling, a run whose checkpoints cannot fit on the run folder's disk: up to
+    ``keep_checkpoints`` are kept, plus the one being written. Returns the line the run prints."""
+    import shutil
+
+    free = shutil.disk_usage(out).free
+    need = need_one * (cfg.keep_checkpoints + 1)
+    line = (f"checkpoints: {_gib(need_one)} each, {cfg.keep_checkpoints} kept ({_gib(need)} with the one being "
+            f"written); {_gib(free)} free in {out}")
+    if free < need:
+        raise ConfigError(f"not enough disk for the checkpoints: {line}; lower --keep-checkpoints or "
+                          f"--buffer-size, or choose another --run-dir")
+    return line
+
+
+def _check_memory(cfg: Config, need: int, n_seeds: int) -> None:
     """Refuse, before compiling, a run whose training state alone cannot fit in this machine's memory
     (the replay buffer dominates it: buffer_size x (observation + goal) floats per seed)."""
-    need = sum(int(np.prod(x.shape)) * x.dtype.itemsize for x in jax.tree.leaves(carry_shape))
     have = _physical_memory()
     if have and cfg.devices == 1 and need > 0.8 * have:
         per_seed = need / n_seeds / 2 ** 30
@@ -172,7 +195,9 @@ def run(cfg: Config, seeds: Sequence[int] | None = None, progress: bool = True,
                                                                  jax.tree.leaves((c.learner.critic, c.learner.actor, c.learner.log_alpha))])),
                                 **{k: jnp.all(jnp.isfinite(v)) for k, v in c.stats.items()}})
     like = jax.eval_shape(init, keys)   # shapes only: nothing is compiled or allocated
-    _check_memory(cfg, like, len(seeds))
+    state_bytes = _state_bytes(like)
+    _check_memory(cfg, state_bytes, len(seeds))
+    disk_line = _check_disk(cfg, state_bytes, out)
     n_chunks, per_chunk = _chunking(trainer.rounds_per_eval)
     steps_per_chunk = per_chunk * cfg.steps_per_round * len(seeds)
     ckdir = out / "checkpoints"
@@ -192,6 +217,7 @@ def run(cfg: Config, seeds: Sequence[int] | None = None, progress: bool = True,
         carry = jax.block_until_ready(place(init(keys)))
     bar.update(done_steps)
     bar.write(f"{cfg.env} {cfg.method}: {ratio_text(trainer.cfg)}")
+    bar.write(disk_line)
     if resume:
         bar.write(f"resumed from {found.name}: evaluation {e0}, chunk {q0}")
     poison = int(os.environ.get(_POISON_ENV, "0"))
