@@ -76,7 +76,7 @@ def _cases(cfg: Config, rounds: int, seeds: Sequence[int], parts: bool):
         cases.append(_Case(f"{cfg.method}/random_acting", jax.jit(random_acting), carry, rounds * cfg.steps_per_round))
         cases.append(_Case(f"{cfg.method}/acting", jax.jit(acting), carry, rounds * cfg.steps_per_round))
         cases.append(_Case(f"{cfg.method}/updates", jax.jit(updates), carry, rounds * cfg.updates_per_round))
-        eval_steps = 2 * cfg.eval_episodes * tr.task.episode_length
+        eval_steps = len(tr.eval_sets) * len(tr.eval_policies) * cfg.eval_episodes * tr.task.episode_length
         def evaluate(c):
             c2, m, _ = tr.evaluate(c)
             # Keep the metrics alive, or XLA drops the whole evaluation rollout as dead code.

@@ -81,6 +81,13 @@ class Trainer:
                 self.goal_cell_mask[i * lay.width + j] = True
         self.start_xy = jnp.asarray(task.start_xy if task.start_xy is not None else np.zeros(2), jnp.float32)
         self.picture_xy = self._picture_grid()
+        # Evaluation: where the two sets are one (Navix), evaluate once and report it under both names;
+        # beside a non-greedy discrete evaluation, the greedy figures too (e.g. easy/success_greedy).
+        one_set = np.array_equal(task.eval_goals["easy"], task.eval_goals["hard"])
+        self.eval_sets = ("easy",) if one_set else ("easy", "hard")
+        self.eval_policies = {"": cfg.eval_policy}
+        if task.discrete and cfg.eval_policy != "greedy":
+            self.eval_policies["_greedy"] = "greedy"
         # Set by the driver when the run is sharded over devices: pins each batch to the device axis.
         self.constrain_batch = lambda batch: batch
 
@@ -239,15 +246,10 @@ class Trainer:
         cfg, task = self.cfg, self.task
         key, k_eval, k_pic = jax.random.split(c.key, 3)
         n = cfg.eval_episodes
-        # Where the two sets are one (Navix), evaluate once and report it under both names.
-        one_set = np.array_equal(task.eval_goals["easy"], task.eval_goals["hard"])
-        sets = ("easy",) if one_set else ("easy", "hard")
+        sets, one_set = self.eval_sets, len(self.eval_sets) == 1
         goals = jnp.concatenate([
             jnp.asarray(task.eval_goals[s], jnp.float32)[np.arange(n) % len(task.eval_goals[s])] for s in sets])
-        policies = {"": self._eval_policy(c, cfg.eval_policy)}
-        if task.discrete and cfg.eval_policy != "greedy":
-            # The greedy figures beside the sampled ones (e.g. easy/success_greedy): one more rollout.
-            policies["_greedy"] = self._eval_policy(c, "greedy")
+        policies = {suffix: self._eval_policy(c, kind) for suffix, kind in self.eval_policies.items()}
         metrics = {}
         for suffix, policy in policies.items():
             succ, dist, full = evaluation.rollout(task, policy, goals, k_eval)
