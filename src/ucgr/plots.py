@@ -42,8 +42,7 @@ def curriculum_frame(trainer, picture: dict, path: Path, index: int):
     n = int(picture["commanded_n"])
     if n > 0:
         cmd = xy(picture["commanded"][:n])
-        label = f"commanded ({n}; {int(picture['distinct'])} distinct, top {100 * float(picture['top_share']):.0f}%)"
-        ax.scatter(cmd[:, 1], cmd[:, 0], s=10, c="red", marker="x", lw=0.8, zorder=4, label=label)
+        ax.scatter(cmd[:, 1], cmd[:, 0], s=10, c="red", marker="x", lw=0.8, zorder=4, label=f"commanded ({n})")
     st = task.start_xy
     ax.scatter([st[1]], [st[0]], s=60, c="orange", marker="*", zorder=5, label="start")
     ax.set_xlim(ext[0], ext[1])
@@ -52,7 +51,9 @@ def curriculum_frame(trainer, picture: dict, path: Path, index: int):
     ax.set_yticks([])
     # The legend sits in a row above the maze, so the title is lifted clear of it; a grey legend
     # background keeps the white "achieved" dots visible there.
-    ax.set_title(f"{task.name} {cfg.method}: evaluation {index}", fontsize=9, pad=20)
+    diversity = (f"\n{int(picture['distinct'])} distinct goals, top {100 * float(picture['top_share']):.0f}%"
+                 if "distinct" in picture else "")
+    ax.set_title(f"{task.name} {cfg.method}: evaluation {index}{diversity}", fontsize=9, pad=20)
     ax.legend(loc="lower left", fontsize=6, facecolor="0.6", framealpha=0.9, markerscale=1.5,
               bbox_to_anchor=(0, 1.02, 1, 0.2), ncol=3, mode="expand")
     fig.tight_layout()
