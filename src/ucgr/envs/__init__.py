@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 
-from ucgr.config import ConfigError, GOAL_SPACES, closest
+from ucgr.config import ConfigError, GOAL_SPACES, closest, family
 from ucgr.envs.base import Task
 
 # name -> (description, goal spaces)
@@ -48,11 +48,10 @@ def check_task(cfg) -> None:
             raise ConfigError(f"bad maze {cfg.maze}: {e}") from None
     elif cfg.maze:
         raise ConfigError(f"--maze is only for pointmaze-custom (got env {cfg.env})")
-    family = cfg.env.partition("-")[0]
-    if family in ("antmaze", "navix"):
-        from ucgr.deps import check_family
+    from ucgr.deps import FAMILY_PACKAGES, check_family
 
-        check_family(family)
+    if family(cfg.env) in FAMILY_PACKAGES:
+        check_family(family(cfg.env))
     if not _navix_known(cfg.env):
         for flag, used in (("--sa-encoder heads", cfg.sa_encoder == "heads"),
                            ("--eval-policy critic", cfg.eval_policy == "critic")):
