@@ -21,7 +21,7 @@ MAZES = ("u", "big", "hardest")
 # Tiny training: 4 envs, 20-step episodes, small nets; compiled once per module.
 TINY = dict(method="crl", num_envs=4, unroll_length=4, updates_per_round=2, batch_size=16, hidden=32, layers=2,
             repr_dim=16, prefill_steps=32, buffer_size=1024, num_evals=1, eval_episodes=2, steps=32 + 2 * 16,
-            episode_length=20, mega_kde_samples=16, mega_pool=16, mega_candidates=4, ucgr_subset=4)
+            episode_length=20, mega_kde_samples=16, mega_candidates=4, ucgr_subset=4)
 
 
 @pytest.mark.parametrize("maze", MAZES)

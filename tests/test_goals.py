@@ -80,29 +80,127 @@ def test_kde_matches_scikit_learn_float64():
         jax.config.update("jax_enable_x64", False)
 
 
-def test_mega_returns_an_outlier():
-    """A buffer of achieved goals: a dense cluster and a few outliers; MEGA commands an outlier."""
-    from ucgr.config import Config
+def _mega(buf_goals, num_envs=32, **kw):
+    """A MEGA strategy on pointmaze-u and a context whose buffer holds exactly ``buf_goals``."""
     from ucgr import envs
+    from ucgr.config import Config
     from ucgr.crl.learner import Learner
-    from ucgr.goals import mega, RefreshContext
+    from ucgr.goals import RefreshContext, mega
 
-    rng = np.random.default_rng(0)
-    cluster = rng.normal(size=(2000, 2)) * 0.05 + [1.0, 1.0]
-    outliers = np.array([[3.0, 3.0], [1.0, 3.0], [3.0, 1.0]])
-    pts = np.concatenate([cluster, outliers]).astype(np.float32)
+    pts = jnp.asarray(buf_goals, jnp.float32)
     buf = replay.init(len(pts), 1, 4, 2, 2, False)
-    buf = buf._replace(next_goal=jnp.asarray(pts)[:, None, :], count=jnp.asarray(len(pts), jnp.int32))
-    cfg = Config(method="mega", mega_kde_samples=2000, mega_candidates=500)
+    buf = buf._replace(next_goal=pts[:, None, :], count=jnp.asarray(len(pts), jnp.int32))
+    cfg = Config(method="mega", num_envs=num_envs, **{"mega_kde_samples": 2000, "mega_candidates": 500, **kw})
     task = envs.make("pointmaze-u")
     learner = Learner(cfg, task)
     strat = mega.make(cfg, task, learner)
     state = strat.init(jax.random.PRNGKey(0), jnp.zeros((4, 2)))
-    ctx = RefreshContext(learner.init(jax.random.PRNGKey(0)), buf, None, None)
+    return strat, state, RefreshContext(learner.init(jax.random.PRNGKey(0)), buf, None, None)
+
+
+def _cluster_and_outliers():
+    rng = np.random.default_rng(0)
+    cluster = rng.normal(size=(2000, 2)) * 0.05 + [1.0, 1.0]
+    outliers = np.array([[3.0, 3.0], [1.0, 3.0], [3.0, 1.0]])
+    return np.concatenate([cluster, outliers]), outliers
+
+
+def test_mega_returns_an_outlier():
+    """A buffer of achieved goals: a dense cluster and a few outliers; MEGA commands an outlier."""
+    pts, outliers = _cluster_and_outliers()
+    strat, state, ctx = _mega(pts)
     state = jax.jit(strat.refresh)(state, ctx, jax.random.PRNGKey(1), 0)
-    chosen = np.asarray(select(state.goals, state.scores, jax.random.PRNGKey(2), 32, strat.subset))
+    chosen = np.asarray(strat.propose(state, jax.random.PRNGKey(2), 32))
     is_outlier = np.min(np.linalg.norm(chosen[:, None] - outliers[None], axis=-1), axis=1) < 1e-5
     # with 500 candidates out of 2003, an outlier is among them with probability ~0.53 per env
     assert is_outlier.mean() > 0.3
     far = np.linalg.norm(chosen - [1.0, 1.0], axis=-1)
     assert np.all(far[~is_outlier] > 0.1), "non-outlier choices should be at the cluster's fringe"
+
+
+def test_mega_candidates_are_drawn_afresh_for_each_environment():
+    """Two environments starting episodes in the same step: independently drawn candidates."""
+    pts, _ = _cluster_and_outliers()
+    strat, state, ctx = _mega(pts, num_envs=8, mega_candidates=50)
+    state = jax.jit(strat.refresh)(state, ctx, jax.random.PRNGKey(1), 0)
+    cand = np.asarray(state.goals)                      # (E, C, D)
+    assert cand.shape == (8, 50, 2)
+    for a in range(8):
+        for b in range(a + 1, 8):
+            shared = np.isin(cand[a, :, 0], cand[b, :, 0]).mean()
+            assert shared < 0.2, f"envs {a} and {b} share {shared:.0%} of their candidates"
+    chosen = np.asarray(strat.propose(state, jax.random.PRNGKey(2), 8))
+    assert len(np.unique(chosen[:, 0])) > 1
+
+
+def test_mega_refits_at_its_cadence_and_not_otherwise():
+    pts, _ = _cluster_and_outliers()
+    strat, state, ctx = _mega(pts, num_envs=4, mega_candidates=16, mega_kde_samples=64, mega_refit_every=3)
+    refresh = jax.jit(strat.refresh)
+    fitted = []
+    for r in range(7):
+        state = refresh(state, ctx, jax.random.PRNGKey(10 + r), r)
+        fitted.append((np.asarray(state.kde.data), np.asarray(state.goals)))
+    changed = [not np.array_equal(fitted[r][0], fitted[r - 1][0]) for r in range(1, 7)]
+    assert changed == [False, False, True, False, False, True]
+    redrawn = [not np.array_equal(fitted[r][1], fitted[r - 1][1]) for r in range(1, 7)]
+    assert redrawn == changed
+
+
+def test_mega_default_cadence_is_once_per_episode():
+    from ucgr import envs
+    from ucgr.config import Config
+    from ucgr.goals.mega import refit_every
+
+    task = envs.make("pointmaze-u")   # 70-step episodes
+    assert refit_every(Config(method="mega", unroll_length=16), task) == 4
+    assert refit_every(Config(method="mega", unroll_length=16, mega_refit_every=1), task) == 1
+
+
+def test_q_cutoff_drops_the_least_reachable_fraction_of_each_row():
+    from ucgr.goals.mega import q_cut
+
+    q = jnp.array([[5.0, 1.0, 3.0, 2.0, 4.0], [0.0, 9.0, 8.0, 7.0, 6.0]])
+    cut = np.asarray(q_cut(q, 0.4))
+    assert np.array_equal(np.isinf(cut), [[False, True, False, True, False], [True, False, False, False, True]])
+    assert not np.isinf(np.asarray(q_cut(q, 0.1))).any()     # 0.1 of 5 candidates: none dropped
+    # MEGA never chooses a dropped candidate, even the lowest-density one
+    pts, outliers = _cluster_and_outliers()
+    strat, state, ctx = _mega(pts, num_envs=4, mega_q_cutoff=0.5, mega_candidates=64)
+    state = jax.jit(strat.refresh)(state, ctx, jax.random.PRNGKey(1), 0)
+    assert np.isinf(np.asarray(state.scores)).sum(axis=1).tolist() == [32] * 4
+
+
+def test_whole_batch_subset_commands_the_single_argmin_to_every_env():
+    """--ucgr-subset equal to the batch: Algorithm 1's one g* for every env that resets."""
+    from ucgr import envs
+    from ucgr.config import Config
+    from ucgr.crl.learner import Learner
+    from ucgr.goals import make
+
+    cfg = Config(method="ucgr", ucgr_subset=256, batch_size=256)
+    task = envs.make("pointmaze-u")
+    strat = make(cfg, task, Learner(cfg, task))
+    goals = jnp.asarray(np.random.default_rng(0).normal(size=(256, 2)), jnp.float32)
+    scores = jnp.asarray(np.random.default_rng(1).normal(size=256), jnp.float32)
+    from ucgr.goals.ucgr import Pool
+
+    chosen = np.asarray(strat.propose(Pool(goals, scores, jnp.zeros((256, 4))), jax.random.PRNGKey(0), 64))
+    assert np.all(chosen == np.asarray(goals)[int(np.argmin(scores))])
+    # at the default subset the envs spread over many goals
+    cfg16 = Config(method="ucgr")
+    s16 = make(cfg16, task, Learner(cfg16, task))
+    spread = np.asarray(s16.propose(Pool(goals, scores, jnp.zeros((256, 4))), jax.random.PRNGKey(0), 64))
+    assert len(np.unique(spread[:, 0])) > 10
+
+
+def test_rank_correlation_matches_scipy_with_ties():
+    stats = pytest.importorskip("scipy.stats")
+    from ucgr.evaluate import rank_correlation
+
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=300)
+    y = np.round(x + rng.normal(size=300), 0)           # many ties
+    np.testing.assert_allclose(float(rank_correlation(jnp.asarray(x), jnp.asarray(y))),
+                               stats.spearmanr(x, y).statistic, rtol=1e-4)
+    assert np.isnan(float(rank_correlation(jnp.zeros(10), jnp.arange(10.0))))

@@ -162,3 +162,22 @@ def test_a_run_whose_checkpoints_cannot_fit_on_disk_is_refused_before_compiling(
     with pytest.raises(ConfigError, match=r"not enough disk for the checkpoints: checkpoints: .* each, 2 kept"):
         runner.run(tiny_cfg, progress=False, run_dir=tmp_path / "r")
     assert not (tmp_path / "r" / "metrics.csv").exists()
+
+
+@pytest.mark.parametrize("method", ["crl", "ucgr", "mega"])
+def test_first_training_episodes_command_prefill_goals(tiny_cfg, method):
+    """After the prefill, ucgr and mega command achieved goals of the prefill, crl its desired
+    goals; none commands the start state the envs began with."""
+    from ucgr.train import make_train
+
+    trainer = make_train(tiny_cfg.replace(method=method))
+    c = jax.jit(trainer.init)(jax.random.PRNGKey(0))
+    goal = np.asarray(c.goal)
+    if method == "crl":
+        source = np.asarray(trainer.task.eval_goals["easy"])
+    else:
+        source = np.asarray(c.buffer.next_goal).reshape(-1, goal.shape[-1])
+    hit = (np.abs(goal[:, None, :] - source[None]).max(-1) == 0).any(1)
+    assert hit.all()
+    start = np.asarray(trainer.task.goal_of(trainer.task.reset(jax.random.PRNGKey(0)).obs))
+    assert np.linalg.norm(goal - start, axis=-1).mean() > 0.1

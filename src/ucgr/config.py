@@ -92,13 +92,15 @@ class Config:
     alpha_init: Optional[float] = _s(None, "initial entropy temperature (default: 1.0; discrete: 0.05)", lo=0.0, lo_open=True)
     # --- goal strategies --------------------------------------------------------------------
     ucgr_candidates: str = _s("batch", "ucgr: score the last critic batch's positives, or a fresh buffer sample", choices=UCGR_CANDIDATES)
-    ucgr_subset: int = _s(16, "ucgr: candidates each starting environment takes the argmin over", lo=1)
+    ucgr_subset: int = _s(16, "ucgr: candidates each starting environment takes the argmin over (the batch "
+                          "size: every env commands the batch's single argmin g*)", lo=1)
     mega_kde_samples: int = _s(10_000, "mega: achieved goals the KDE is fitted on", lo=2)
-    mega_candidates: int = _s(500, "mega: candidate goals per starting environment", lo=1)
-    mega_pool: int = _s(2048, "mega: achieved goals scored at each refit (the candidates' source)", lo=1)
+    mega_candidates: int = _s(500, "mega: fresh candidate achieved goals of each environment", lo=1)
     mega_bandwidth: float = _s(0.1, "mega: KDE bandwidth on standardised goals", lo=0.0, lo_open=True)
-    mega_refit_every: int = _s(16, "mega: refit the KDE every this many rounds", lo=1)
-    mega_q_cutoff: Optional[float] = _s(None, "mega: drop candidates whose critic value from the start is below this")
+    mega_refit_every: Optional[int] = _s(None, "mega: refit the KDE and redraw the candidates every this many rounds "
+                                         "(default: once per episode length)", lo=1)
+    mega_q_cutoff: Optional[float] = _s(None, "mega: each env drops this fraction of its candidates, those the critic "
+                                        "scores least reachable from the start (default: none)", lo=0.0, hi=1.0)
     devices: int = _s(1, "local devices to shard environments and batches over (0: all)", lo=0)
     # --- output -----------------------------------------------------------------------------
     run_dir: Optional[str] = _s(None, "output directory (default: runs/<date>-<env>-<method>-s<seed>)")
@@ -213,9 +215,14 @@ def with_defaults(saved: dict) -> dict:
     return out
 
 
+# Settings that older runs saved and ucgr no longer has (MEGA's shared pool).
+RETIRED = ("mega_pool",)
+
+
 def saved_config(saved: dict) -> Config:
-    """The Config of a run directory's ``config.json`` contents (its ``seeds`` entry left out)."""
-    return from_dict({k: v for k, v in with_defaults(saved).items() if k != "seeds"})
+    """The Config of a run directory's ``config.json`` contents (its ``seeds`` and retired entries
+    left out)."""
+    return from_dict({k: v for k, v in with_defaults(saved).items() if k != "seeds" and k not in RETIRED})
 
 
 def read_run(run_dir) -> tuple[dict, list] | None:
@@ -311,8 +318,8 @@ def validate(cfg: Config) -> Config:
     if cfg.devices > 1 and (cfg.num_envs % cfg.devices or cfg.batch_size % cfg.devices):
         raise ConfigError(f"num_envs ({cfg.num_envs}) and batch_size ({cfg.batch_size}) must be divisible by "
                           f"devices ({cfg.devices})")
-    if cfg.mega_candidates > cfg.mega_pool:
-        raise ConfigError(f"mega_candidates ({cfg.mega_candidates}) is larger than mega_pool ({cfg.mega_pool})")
+    if cfg.mega_q_cutoff is not None and int(cfg.mega_q_cutoff * cfg.mega_candidates) >= cfg.mega_candidates:
+        raise ConfigError(f"mega_q_cutoff ({cfg.mega_q_cutoff}) would drop all {cfg.mega_candidates} candidates")
     # The task itself (name, goal space, maze file) is checked by the registry, also without compiling.
     from ucgr.envs import check_task
 

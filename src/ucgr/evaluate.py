@@ -58,3 +58,16 @@ def goal_diversity(goals, valid):
     seg = jnp.cumsum(new) - 1
     counts = jax.ops.segment_sum((jnp.arange(L) < n).astype(jnp.float32), seg, num_segments=L)
     return jnp.sum(new).astype(jnp.float32), jnp.max(counts) / jnp.maximum(n, 1)
+
+
+def rank_correlation(x, y):
+    """Spearman's rank correlation of two (N,) arrays, ties given their average rank; NaN where
+    either is constant (e.g. crl's equal scores)."""
+    def ranks(v):
+        less = jnp.sum(v[None, :] < v[:, None], axis=1)
+        equal = jnp.sum(v[None, :] == v[:, None], axis=1)
+        return less + 0.5 * (equal - 1)
+
+    rx, ry = ranks(x) - (x.shape[0] - 1) / 2, ranks(y) - (y.shape[0] - 1) / 2
+    den = jnp.sqrt(jnp.sum(rx ** 2) * jnp.sum(ry ** 2))
+    return jnp.where(den > 0, jnp.sum(rx * ry) / jnp.where(den > 0, den, 1.0), jnp.nan)

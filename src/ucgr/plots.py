@@ -28,7 +28,15 @@ def curriculum_frame(trainer, picture: dict, path: Path, index: int):
     """One PNG: the strategy's score heatmap, achieved goals, and goals commanded since the last eval."""
     task, cfg = trainer.task, trainer.cfg
     lay, size = task.layout, task.cell_size
-    fig, ax = plt.subplots(figsize=(1.0 + 0.55 * lay.width, 0.8 + 0.55 * lay.height), dpi=90)
+    frontier = _has_frontier(picture)
+    extra = 2.6 if frontier else 0.0
+    fig = plt.figure(figsize=(1.0 + 0.55 * lay.width + extra, 0.8 + 0.55 * lay.height), dpi=90)
+    if frontier:
+        grid = fig.add_gridspec(1, 2, width_ratios=[1.0 + 0.55 * lay.width, extra])
+        ax = fig.add_subplot(grid[0])
+        _frontier_panel(fig.add_subplot(grid[1]), picture, cfg.method)
+    else:
+        ax = fig.add_subplot()
     ext = (-0.5 * size, (lay.width - 0.5) * size, (lay.height - 0.5) * size, -0.5 * size)
     if "score" in picture:
         s = np.asarray(picture["score"], float).reshape(lay.height * 6, lay.width * 6)
@@ -59,6 +67,32 @@ def curriculum_frame(trainer, picture: dict, path: Path, index: int):
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
+
+
+def _has_frontier(picture) -> bool:
+    s = np.asarray(picture.get("cand_scores", []), float)
+    return s.size > 1 and np.isfinite(s).sum() > 1 and np.nanstd(np.where(np.isfinite(s), s, np.nan)) > 0
+
+
+def _frontier_panel(ax, picture, method):
+    """Does the score see the frontier? Each candidate's score against its cell's buffer visits."""
+    s = np.asarray(picture["cand_scores"], float)
+    v = np.asarray(picture["cand_visits"], float)
+    ok = np.isfinite(s)
+    ax.scatter(v[ok] + 1, s[ok], s=3, alpha=0.4, lw=0)
+    ax.set_xscale("log")
+    ax.set_xlabel("buffer goals in the candidate's cell (+1)", fontsize=6)
+    ax.set_ylabel(_SCORE_LABEL.get(method, "score"), fontsize=6)
+    ax.tick_params(labelsize=6)
+    ok &= np.isfinite(v)
+    r = _spearman(s[ok], v[ok]) if ok.sum() > 2 else float("nan")
+    ax.set_title(f"candidates: rank corr. {r:+.2f}", fontsize=7)
+
+
+def _spearman(x, y) -> float:
+    from ucgr.evaluate import rank_correlation
+
+    return float(rank_correlation(np.asarray(x, np.float32), np.asarray(y, np.float32)))
 
 
 def curriculum_gif(run_dir: Path, out: Path | None = None, fps: float = 2.0) -> Path:

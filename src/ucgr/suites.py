@@ -25,7 +25,7 @@ SCALES = ("smoke", "cpu", "paper")
 # The smallest settings that still run every piece of a cell (shared by every method).
 SMOKE = dict(num_envs=16, unroll_length=8, updates_per_round=2, batch_size=32, hidden=32, layers=1,
              repr_dim=16, prefill_steps=256, buffer_size=4096, num_evals=2, eval_episodes=8,
-             steps=256 + 2 * 128, mega_kde_samples=64, mega_pool=64, mega_candidates=8, ucgr_subset=4,
+             steps=256 + 2 * 128, mega_kde_samples=64, mega_candidates=8, ucgr_subset=4,
              mega_refit_every=1)
 
 

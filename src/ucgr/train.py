@@ -33,6 +33,8 @@ from ucgr.goals import base as goals_base
 CMD_LOG = 2048
 # Achieved goals sampled from the buffer for the curriculum pictures.
 PICTURE_ACHIEVED = 2000
+# Pool candidates whose scores are compared with their cells' visits at each evaluation.
+FRONTIER = 1024
 # Heatmap resolution, points per maze cell.
 PICTURE_RES = 6
 
@@ -194,11 +196,16 @@ class Trainer:
 
         def body(c, _):
             key, k_sel, k_roll = jax.random.split(c.key, 3)
-            pending = goals_base.select(c.strat.goals, c.strat.scores, k_sel, cfg.num_envs, self.strategy.subset)
+            pending = self.strategy.propose(c.strat, k_sel, cfg.num_envs)
             return self._rollout(c._replace(key=key), pending, k_roll, random_policy=True), None
 
         c, _ = jax.lax.scan(body, c, None, length=cfg.prefill_rounds)
-        return c._replace(cmd=self._empty_cmd())
+        # The first training episodes command what the strategy makes of the prefill's achieved
+        # goals (crl: its desired goals), not the start state the envs began with.
+        key, k_warm, k_sel = jax.random.split(c.key, 3)
+        strat = self.strategy.warm(c.strat, c.buffer, c.learner, k_warm)
+        goal = self.strategy.propose(strat, k_sel, cfg.num_envs)
+        return c._replace(key=key, strat=strat, goal=goal, cmd=self._empty_cmd())
 
     def init(self, key) -> Carry:
         """Fresh learner, envs and buffer, then the random-policy prefill (one seed; see init_seeds)."""
@@ -226,7 +233,7 @@ class Trainer:
         last = lambda tree: jax.tree.map(lambda x: x[-1], tree)
         ctx = goals_base.RefreshContext(learner, c.buffer, last(batches), last(sides))
         strat = self.strategy.refresh(c.strat, ctx, k_ref, round_index)
-        pending = goals_base.select(strat.goals, strat.scores, k_sel, cfg.num_envs, self.strategy.subset)
+        pending = self.strategy.propose(strat, k_sel, cfg.num_envs)
         stats = {k: c.stats[k] + jnp.sum(metrics[k]) for k in metrics}
         stats["n"] = c.stats["n"] + cfg.updates_per_round
         c = c._replace(learner=learner, strat=strat, key=key, stats=stats)
@@ -275,10 +282,13 @@ class Trainer:
         distinct, top = evaluation.goal_diversity(c.cmd.goals, age < jnp.minimum(c.cmd.count, CMD_LOG))
         metrics["curriculum/distinct_goals"] = distinct
         metrics["curriculum/top_goal_share"] = top
+        frontier = self._frontier(c, k_pic)
+        metrics["curriculum/score_visits_corr"] = frontier["corr"]
         mask = jnp.asarray(self.goal_cell_mask)
         metrics["curriculum/coverage"] = jnp.sum(c.visited & mask) / jnp.maximum(jnp.sum(mask), 1)
         metrics["env_steps"] = c.env_steps
-        picture = {**self._picture(c, k_pic), "distinct": distinct, "top_share": top}
+        picture = {**self._picture(c, k_pic), "distinct": distinct, "top_share": top,
+                   "cand_scores": frontier["scores"], "cand_visits": frontier["visits"]}
         c = c._replace(key=key, stats=self._zero_stats(),
                        cmd=c.cmd._replace(count=jnp.zeros((), jnp.int32), dist_sum=jnp.zeros(()), dist_sq=jnp.zeros(())))
         return c, metrics, picture
@@ -289,6 +299,21 @@ class Trainer:
         if kind == "critic":
             return lambda obs, g, k: jnp.argmax(self.learner.q_all(c.learner.critic, obs, g), -1)
         return lambda obs, g, k: self.learner.act(c.learner.actor, obs, g, k, deterministic=kind == "greedy")
+
+    def _frontier(self, c: Carry, key):
+        """Does the strategy's score see the frontier? Up to FRONTIER candidates of its pool, their
+        scores, how many of PICTURE_ACHIEVED buffer goals share each one's cell, and the rank
+        correlation of the two (positive: a low score marks a rarely visited cell)."""
+        goals = c.strat.goals.reshape(-1, c.strat.goals.shape[-1])
+        scores = c.strat.scores.reshape(-1)
+        pick = jax.random.choice(jax.random.fold_in(key, 1), goals.shape[0], (min(FRONTIER, goals.shape[0]),),
+                                 replace=False)
+        goals, scores = goals[pick], scores[pick]
+        achieved = replay.sample_goals(c.buffer, key, PICTURE_ACHIEVED)
+        per_cell = jax.ops.segment_sum(jnp.ones(PICTURE_ACHIEVED), self._cell_index(self.task.goal_xy(achieved)),
+                                       num_segments=self.num_cells)
+        visits = per_cell[self._cell_index(self.task.goal_xy(goals))]
+        return {"scores": scores, "visits": visits, "corr": evaluation.rank_correlation(scores, visits)}
 
     def _picture(self, c: Carry, key):
         """What the curriculum looked like: achieved goals, recent commands, the strategy's score."""

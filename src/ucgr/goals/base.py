@@ -2,12 +2,15 @@
 
 Every strategy keeps a *scored pool* of candidate goals and refreshes it once per round, after
 the round's updates; each environment that starts an episode then commands the lowest-scored of
-its own random subset of the pool (drawn with replacement). The three strategies differ only in
-what the pool is and how it is scored:
+its own random subset of the pool (drawn with replacement). The strategies differ in what the
+pool is and how it is scored:
 
 - crl: the task's desired goals, all scored equal, subset 1 -> uniform over the desired set;
 - ucgr: the last critic batch's positive goals, scored by MinLSE S(g) (a column logsumexp);
-- mega: achieved goals from the buffer, scored by KDE log-density (refit every N rounds).
+
+MEGA instead keeps each environment's own fresh candidates (see mega.py) and overrides ``propose``.
+After the random prefill, ``warm`` restarts the strategy from the prefill's achieved goals, so the
+first training episodes command achieved goals (crl: the desired goals), never the start state.
 
 A strategy is a bundle of pure functions, so the loop never needs to know which one it runs.
 """
@@ -35,11 +38,24 @@ class GoalStrategy(NamedTuple):
     refresh: Callable[..., Any]
     # score(state, learner_state, goals (M, D)) -> (M,): lower is chosen first (pictures only)
     score: Callable[..., Any]
-    subset: int
+    # propose(state, key, num_envs) -> (E, D): each env's next commanded goal
+    propose: Callable[..., Any]
+    # warm(state, buffer, learner_state, key) -> state, after the prefill
+    warm: Callable[..., Any]
+
+
+def pooled(name, init, refresh, score, subset: int, warm=None) -> GoalStrategy:
+    """A strategy whose envs each take the argmin over their own random ``subset`` of one pool."""
+    propose = lambda state, key, num_envs: select(state.goals, state.scores, key, num_envs, subset)
+    return GoalStrategy(name, init, refresh, score, propose, warm or (lambda state, buffer, ls, key: state))
 
 
 def select(goals, scores, key, num_envs: int, subset: int):
-    """One goal per environment: the argmin of scores over its own random subset of the pool."""
+    """One goal per environment: the argmin of scores over its own random subset of the pool (drawn
+    with replacement); a subset as large as the pool is the pool's single argmin for every env
+    (Algorithm 1's one g*)."""
+    if subset >= goals.shape[0]:
+        return jnp.broadcast_to(goals[jnp.argmin(scores)], (num_envs,) + goals.shape[1:])
     idx = jax.random.randint(key, (num_envs, subset), 0, goals.shape[0])
     best = jnp.take_along_axis(idx, jnp.argmin(scores[idx], axis=1)[:, None], axis=1)[:, 0]
     return goals[best]

@@ -8,7 +8,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from ucgr.goals.base import GoalStrategy
+from ucgr.goals.base import GoalStrategy, pooled
 
 
 class Pool(NamedTuple):
@@ -35,4 +35,4 @@ def make(cfg, task, learner) -> GoalStrategy:
         sigma = _PICTURE_SIGMA * task.cell_size
         return -jax.nn.logsumexp(-0.5 * d2 / sigma ** 2, axis=1)
 
-    return GoalStrategy("crl", init, refresh, score, subset=1)
+    return pooled("crl", init, refresh, score, subset=1)

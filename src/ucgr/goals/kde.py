@@ -23,15 +23,22 @@ def fit(samples, bandwidth: float) -> KDE:
     return KDE((samples - mean) / std, mean, std, jnp.asarray(bandwidth, jnp.float32))
 
 
-def log_density(kde: KDE, x, chunk: int = 256):
-    """log p(x) for rows of x, evaluated in chunks so N x M never sits in memory at once."""
+def log_density(kde: KDE, x, chunk_elems: int = 2 ** 20):
+    """log p(x) for rows of x. Squared distances come from one matrix product per chunk of rows
+    (|z|^2 + |s|^2 - 2 z.s: several times faster than differences on the CPU), and chunks of about
+    ``chunk_elems`` kernel values keep rows x samples out of memory at once."""
     n, d = kde.data.shape
     h = kde.bandwidth
     norm = jnp.log(n) + 0.5 * d * jnp.log(2 * jnp.pi * h ** 2)
     z = (x - kde.mean) / kde.std
+    s2 = jnp.sum(kde.data ** 2, -1)
 
-    def one(zi):
-        d2 = jnp.sum((kde.data - zi) ** 2, -1)
-        return jax.nn.logsumexp(-0.5 * d2 / h ** 2) - norm
+    def rows(zb):
+        d2 = jnp.sum(zb ** 2, -1)[:, None] + s2[None] - 2.0 * zb @ kde.data.T
+        return jax.nn.logsumexp(-0.5 * jnp.maximum(d2, 0.0) / h ** 2, axis=-1) - norm
 
-    return jax.lax.map(one, z, batch_size=chunk)
+    m = z.shape[0]
+    rows_per = max(16, min(m, chunk_elems // n))
+    pad = -m % rows_per
+    zp = jnp.concatenate([z, jnp.zeros((pad, d), z.dtype)]) if pad else z
+    return jax.lax.map(rows, zp.reshape(-1, rows_per, d)).reshape(-1)[:m]

@@ -18,7 +18,7 @@ import jax.numpy as jnp
 
 from ucgr.crl import buffer as replay
 from ucgr.crl.networks import energy
-from ucgr.goals.base import GoalStrategy
+from ucgr.goals.base import GoalStrategy, pooled
 
 
 class Pool(NamedTuple):
@@ -49,4 +49,8 @@ def make(cfg, task, learner) -> GoalStrategy:
     def score(state, learner_state, goals):
         return minlse_scores(state.sa_repr, learner.encode_g(learner_state.critic, goals), cfg.energy)
 
-    return GoalStrategy("ucgr", init, refresh, score, subset=cfg.ucgr_subset)
+    def warm(state, buffer, learner_state, key):
+        # Before any update there is no critic to score with: the prefill's achieved goals, equal.
+        return Pool(replay.sample_goals(buffer, key, k), jnp.zeros(k), state.sa_repr)
+
+    return pooled("ucgr", init, refresh, score, subset=cfg.ucgr_subset, warm=warm)
