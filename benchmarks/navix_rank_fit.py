@@ -21,7 +21,7 @@ import numpy as np
 from scipy.stats import spearmanr
 
 from ucgr.crl.networks import paired_energy
-from ucgr.envs.navix_tasks import CHANNEL_MAX, TAG_PLAYER
+from ucgr.envs.navix import CHANNEL_MAX, TAG_PLAYER
 from ucgr.render import load_run
 
 

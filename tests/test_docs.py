@@ -4,12 +4,43 @@ from pathlib import Path
 
 from ucgr.config import settings_markdown
 
-README = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+ROOT = Path(__file__).resolve().parents[1]
+README = (ROOT / "README.md").read_text()
 
 
-def test_every_setting_and_default_in_readme():
+def test_every_setting_and_default_in_the_settings_doc():
+    doc = (ROOT / "docs" / "settings.md").read_text()
     for line in settings_markdown().splitlines()[2:]:
-        assert line in README, f"README settings table is stale: {line}"
+        assert line in doc, f"docs/settings.md is stale (run .ci/gen-docs): {line}"
+
+
+def test_readme_is_short_enough_for_users():
+    assert len(README) <= 12_000, f"README.md has {len(README)} characters; move detail to docs/"
+
+
+def _anchor(title: str) -> str:
+    """GitHub's anchor of a Markdown heading."""
+    import re
+
+    t = re.sub(r"[^\w\- ]", "", title.strip().lower().replace("`", ""))
+    return t.replace(" ", "-")
+
+
+def test_every_link_in_readme_and_docs_resolves():
+    import re
+
+    pages = [ROOT / "README.md"] + sorted((ROOT / "docs").glob("*.md"))
+    for page in pages:
+        text = page.read_text()
+        for target in re.findall(r"\]\(([^)\s]+)\)", text):
+            if re.match(r"[a-z]+://", target):
+                continue
+            path, _, anchor = target.partition("#")
+            dest = (page.parent / path).resolve() if path else page
+            assert dest.exists(), f"{page.relative_to(ROOT)} links to {target}, which is missing"
+            if anchor and dest.suffix == ".md":
+                heads = {_anchor(h) for h in re.findall(r"^#+ (.+)$", dest.read_text(), re.M)}
+                assert anchor in heads, f"{page.relative_to(ROOT)} links to #{anchor}, no such heading in {path or page.name}"
 
 
 def test_ci_runs_the_readme_test_command():

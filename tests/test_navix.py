@@ -12,7 +12,7 @@ pytest.importorskip("navix")
 
 from ucgr import envs  # noqa: E402
 from ucgr.config import Config, ConfigError  # noqa: E402
-from ucgr.envs import navix_tasks as nt  # noqa: E402
+from ucgr.envs import navix as nt  # noqa: E402
 
 L, R, F, PICK, DROP, TOGGLE, DONE = range(7)
 

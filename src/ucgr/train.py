@@ -126,8 +126,9 @@ class Trainer:
                       jnp.zeros((), jnp.int32), z, z)
 
     # ------------------------------------------------------------------ acting
-    def _rollout(self, c: Carry, pending, key, random_policy: bool) -> Carry:
-        """``unroll_length`` steps of every env; auto-reset at the time limit or termination."""
+    def _rollout(self, c: Carry, pending, key, learning) -> Carry:
+        """``unroll_length`` steps of every env; auto-reset at the time limit or termination. Actions
+        are the policy's where ``learning`` (a bool, or a traced one), uniform random where not."""
         cfg, task = self.cfg, self.task
         E, T = cfg.num_envs, task.episode_length
         v_step, v_reset, v_goal_of = jax.vmap(task.step), jax.vmap(task.reset), jax.vmap(task.goal_of)
@@ -135,16 +136,16 @@ class Trainer:
         def step(s, k):
             env, t, ep_id, goal, visited, cmd = s
             k_act, k_reset, k_eps, k_rand = jax.random.split(k, 4)
-            if random_policy:
-                action = self.learner.random_action(k_act, E)
+            rand = self.learner.random_action(k_rand, E)
+            if learning is False:
+                action = rand
             else:
                 action = self.learner.act(c.learner.actor, env.obs, goal, k_act)
-                if self.cfg.explore_eps > 0:
-                    # epsilon-uniform behaviour (see Config.explore_eps): a state where the policy has
-                    # collapsed still sees every action now and then, so the critic can correct it
-                    rand = self.learner.random_action(k_rand, E)
-                    take = jax.random.uniform(k_eps, (E,)) < self.cfg.explore_eps
-                    action = jnp.where(take.reshape((-1,) + (1,) * (action.ndim - 1)), rand, action)
+                # epsilon-uniform behaviour (see Config.explore_eps): a state where the policy has
+                # collapsed still sees every action now and then, so the critic can correct it;
+                # the prefill (learning false) acts at random throughout (Algorithm 1, line 2).
+                take = (jax.random.uniform(k_eps, (E,)) < self.cfg.explore_eps) | jnp.logical_not(learning)
+                action = jnp.where(take.reshape((-1,) + (1,) * (action.ndim - 1)), rand, action)
             nxt, terminated = v_step(env, action)
             next_goal = v_goal_of(nxt.obs)
             t1 = t + 1
@@ -191,17 +192,15 @@ class Trainer:
             visited=jnp.zeros(self.num_cells, bool), cmd=self._empty_cmd(), stats=self._zero_stats())
 
     def prefill(self, c: Carry) -> Carry:
-        """The random-policy prefill (Algorithm 1, line 2)."""
+        """The random-policy prefill (Algorithm 1, line 2): ``prefill_rounds`` rounds without
+        updates, then ``after_prefill``. The driver runs the same rounds through its compiled
+        ``run_rounds`` (learning false), so the environment step is compiled once, not twice."""
+        return self.after_prefill(self.run_rounds(c, 0, self.cfg.prefill_rounds, learning=False))
+
+    def after_prefill(self, c: Carry) -> Carry:
+        """The first training episodes command what the strategy makes of the prefill's achieved
+        goals (crl: its desired goals), not the start state the envs began with."""
         cfg = self.cfg
-
-        def body(c, _):
-            key, k_sel, k_roll = jax.random.split(c.key, 3)
-            pending = self.strategy.propose(c.strat, k_sel, cfg.num_envs)
-            return self._rollout(c._replace(key=key), pending, k_roll, random_policy=True), None
-
-        c, _ = jax.lax.scan(body, c, None, length=cfg.prefill_rounds)
-        # The first training episodes command what the strategy makes of the prefill's achieved
-        # goals (crl: its desired goals), not the start state the envs began with.
         key, k_warm, k_sel = jax.random.split(c.key, 3)
         strat = self.strategy.warm(c.strat, c.buffer, c.learner, k_warm)
         goal = self.strategy.propose(strat, k_sel, cfg.num_envs)
@@ -218,8 +217,9 @@ class Trainer:
         body again on each pass until the batched set settles (about a second a pass for Navix)."""
         return jax.vmap(self.prefill)(jax.vmap(self.fresh)(keys))
 
-    def round(self, c: Carry, round_index) -> Carry:
-        """One iteration of Algorithm 1: updates, goal-pool refresh, goal draw, experience."""
+    def round(self, c: Carry, round_index, learning=True) -> Carry:
+        """One iteration of Algorithm 1: updates, goal-pool refresh, goal draw, experience. With
+        ``learning`` false (the prefill) there are no updates or refresh and actions are random."""
         cfg = self.cfg
         key, k_upd, k_ref, k_sel, k_roll = jax.random.split(c.key, 5)
 
@@ -229,24 +229,31 @@ class Trainer:
             ls, metrics, side = self.learner.update(ls, batch, k_loss)
             return ls, (metrics, batch, side)
 
-        learner, (metrics, batches, sides) = jax.lax.scan(update, c.learner, jax.random.split(k_upd, cfg.updates_per_round))
-        last = lambda tree: jax.tree.map(lambda x: x[-1], tree)
-        ctx = goals_base.RefreshContext(learner, c.buffer, last(batches), last(sides))
-        strat = self.strategy.refresh(c.strat, ctx, k_ref, round_index)
+        def learn(_):
+            learner, (metrics, batches, sides) = jax.lax.scan(update, c.learner,
+                                                              jax.random.split(k_upd, cfg.updates_per_round))
+            last = lambda tree: jax.tree.map(lambda x: x[-1], tree)
+            ctx = goals_base.RefreshContext(learner, c.buffer, last(batches), last(sides))
+            strat = self.strategy.refresh(c.strat, ctx, k_ref, round_index)
+            stats = {k: c.stats[k] + jnp.sum(metrics[k]) for k in metrics}
+            stats["n"] = c.stats["n"] + cfg.updates_per_round
+            return learner, strat, stats
+
+        if learning is True or learning is False:
+            learner, strat, stats = learn(None) if learning else (c.learner, c.strat, c.stats)
+        else:   # one compiled program serves the prefill and training (``learning`` is not batched)
+            learner, strat, stats = jax.lax.cond(learning, learn, lambda _: (c.learner, c.strat, c.stats), None)
         pending = self.strategy.propose(strat, k_sel, cfg.num_envs)
-        stats = {k: c.stats[k] + jnp.sum(metrics[k]) for k in metrics}
-        stats["n"] = c.stats["n"] + cfg.updates_per_round
         c = c._replace(learner=learner, strat=strat, key=key, stats=stats)
-        return self._rollout(c, pending, k_roll, random_policy=False)
+        return self._rollout(c, pending, k_roll, learning)
 
-    def run_rounds(self, c: Carry, first_round, n: int) -> Carry:
-        """``n`` rounds in one scan. ``first_round`` must not be batched over seeds (see mega)."""
-        def body(s, _):
-            c, r = s
-            return (self.round(c, r), r + 1), None
+    def run_rounds(self, c: Carry, first_round, n, learning=True) -> Carry:
+        """``n`` rounds (a static or traced count) from round ``first_round``; ``learning`` false for
+        the prefill. ``first_round``, ``n`` and ``learning`` must not be batched over seeds (see mega)."""
+        def body(i, c):
+            return self.round(c, jnp.asarray(first_round, jnp.int32) + i, learning)
 
-        (c, _), _ = jax.lax.scan(body, (c, jnp.asarray(first_round, jnp.int32)), None, length=n)
-        return c
+        return jax.lax.fori_loop(0, n, body, c)
 
     def evaluate(self, c: Carry):
         """The policy (``eval_policy``) on the easy and hard sets; returns (carry, metrics, picture)."""

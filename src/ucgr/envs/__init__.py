@@ -13,8 +13,8 @@ TASKS = {f"pointmaze-{k}": (f"point mass in the {v} maze", GOAL_SPACES) for k, v
 TASKS["pointmaze-custom"] = ("point mass in your own layout (--maze FILE)", GOAL_SPACES)
 # The Brax ant (ucgr.envs.ant_maze); Brax is imported only when one of these is built.
 TASKS.update({f"antmaze-{k}": (f"Brax ant in the {v} maze (4 m cells)", GOAL_SPACES) for k, v in _MAZES.items()})
-# Navix gridworlds (ucgr.envs.navix_tasks); other sizes (navix-empty-16x16, navix-doorkey-5x5,
-# navix-keycorridor-s6r3, ...) are accepted too: see navix_tasks.names().
+# Navix gridworlds (ucgr.envs.navix); other sizes (navix-empty-16x16, navix-doorkey-5x5,
+# navix-keycorridor-s6r3, ...) are accepted too: see navix.names().
 TASKS["navix-empty"] = ("Navix empty 8x8 room: reach the goal tile", GOAL_SPACES)
 TASKS["navix-fourrooms"] = ("Navix FourRooms 19x19: reach the goal tile", GOAL_SPACES)
 TASKS["navix-doorkey"] = ("Navix DoorKey 8x8: fetch the key, open the door, reach the goal", GOAL_SPACES)
@@ -23,9 +23,9 @@ TASKS["navix-keycorridor-s3r3"] = ("Navix KeyCorridor S3R3: key, locked door, pi
 
 
 def _navix_known(name: str) -> bool:
-    from ucgr.envs import navix_tasks  # cheap: Navix itself is imported only when a task is built
+    from ucgr.envs import navix  # cheap: Navix itself is imported only when a task is built
 
-    return navix_tasks.known(name)
+    return navix.known(name)
 
 
 def check_task(cfg) -> None:
@@ -79,7 +79,7 @@ def make(name: str, goal: str = "substate", *, maze: str | None = None, success_
         return make_ant_maze(BUILTIN[variant], goal=goal, episode_length=episode_length or None,
                              pipeline=pipeline, name=name)
     if family == "navix":
-        from ucgr.envs.navix_tasks import make_navix
+        from ucgr.envs.navix import make_navix
 
         return make_navix(name, goal=goal, episode_length=episode_length or None, obs_coding=navix_obs)
     raise ConfigError(f"unknown task '{name}'")

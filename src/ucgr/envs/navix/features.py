@@ -1,0 +1,112 @@
+"""Reading an observation: the substate goal decoder and the networks' input codings.
+
+Everything is decoded from the observation vector alone (the player's tag, missing objects, door
+cells at fixed positions), so goals and features need no simulator state. See docs/navix.md.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ucgr.envs.navix.registry import (CHANNEL_MAX, TAG_BALL, TAG_DOOR, TAG_FLOOR, TAG_GOAL, TAG_KEY,
+                                      TAG_PLAYER, TAG_WALL)
+
+if TYPE_CHECKING:
+    from ucgr.envs.navix.build import _Built
+
+
+def _decoder(b: _Built):
+    """obs (..., H*W*3) -> substate goal (..., 5 + n_doors)."""
+    H, W = b.H, b.W
+    doors = b.door_cells
+
+    def decode(obs):
+        obs = jnp.asarray(obs, jnp.float32)
+        lead = obs.shape[:-1]
+        g = obs[..., : H * W * 3].reshape(lead + (H, W, 3))
+        tag = jnp.round(g[..., 0] * CHANNEL_MAX[0])
+        state = jnp.round(g[..., 2] * CHANNEL_MAX[2])
+        is_p = (tag == TAG_PLAYER).reshape(lead + (H * W,))
+        idx = jnp.argmax(is_p, axis=-1)
+        pos = jnp.stack([idx // W, idx % W], axis=-1).astype(jnp.float32)
+        flat_tag = tag.reshape(lead + (H * W,))
+        key = (jnp.asarray(b.has_key) & ~jnp.any(flat_tag == TAG_KEY, axis=-1))
+        ball = (jnp.asarray(b.has_ball) & ~jnp.any(flat_tag == TAG_BALL, axis=-1))
+        key, ball = key.astype(jnp.float32), ball.astype(jnp.float32)
+        carry = jnp.stack([1.0 - key - ball, key, ball], axis=-1)
+        if doors:
+            opened = [((tag[..., r, c] == TAG_PLAYER) | ((tag[..., r, c] == TAG_DOOR) & (state[..., r, c] == 0)))
+                      for r, c in doors]
+            door_v = jnp.stack(opened, axis=-1).astype(jnp.float32)
+        else:
+            door_v = jnp.zeros(lead + (1,), jnp.float32)
+        return jnp.concatenate([pos, carry, door_v], axis=-1)
+
+    return decode
+
+
+OBS_CODINGS = ("onehot", "onehot+player", "compact", "scaled")
+
+
+def _cell_codes(obs, H: int, W: int):
+    """The integer tag, colour and state of every cell, ``(..., H * W, 3)``, from the scaled grid."""
+    g = jnp.round(jnp.asarray(obs, jnp.float32).reshape(obs.shape[:-1] + (H * W, 3)) * CHANNEL_MAX)
+    return g.astype(jnp.int32)
+
+
+def onehot_features(obs, H: int, W: int):
+    """The networks' view of a symbolic grid (``navix_obs="onehot"``): per cell, one-hot entity tag
+    (0-10), colour (0-5) and state (0-3), flattened. A direction or a door state is then its own
+    input unit instead of a fraction in one channel, which an MLP otherwise has to decode per cell."""
+    g = _cell_codes(obs, H, W)
+    parts = [jax.nn.one_hot(g[..., i], int(CHANNEL_MAX[i]) + 1) for i in range(3)]
+    return jnp.concatenate(parts, axis=-1).reshape(obs.shape[:-1] + (-1,))
+
+
+def player_features(obs, H: int, W: int):
+    """The player's row, column and direction, each one-hot (``H + W + 4`` units), decoded from the
+    grid. In the grid coding the direction is a unit of the player's own cell, so a network has to
+    learn what "facing south" means separately in every cell; here it is one unit everywhere."""
+    g = _cell_codes(obs, H, W)
+    cell = jnp.argmax(g[..., 0] == TAG_PLAYER, axis=-1)
+    direction = jnp.take_along_axis(g[..., 2], cell[..., None], axis=-1)[..., 0]
+    return jnp.concatenate([jax.nn.one_hot(cell // W, H), jax.nn.one_hot(cell % W, W),
+                            jax.nn.one_hot(direction, 4)], axis=-1)
+
+
+def compact_features(obs, b: "_Built"):
+    """What changes in a task's one fixed layout, one-hot (``navix_obs="compact"``): the player's
+    row, column and direction, what it holds, the key's and the ball's row and column (zeros while
+    held; only where the task has them) and each door's state (open, closed, locked; a player in
+    the doorway counts as open). 23 units on Empty 8x8 and 45 on FourRooms instead of the grid's
+    1,344 and 7,581: the walls, the same in every state, are left out."""
+    H, W = b.H, b.W
+    g = _cell_codes(obs, H, W)
+    tag, state = g[..., 0], g[..., 2]
+    parts = [player_features(obs, H, W), jax.nn.one_hot(_decoder(b)(obs)[..., 2:5].argmax(-1), 3)]
+    for present, t in ((b.has_key, TAG_KEY), (b.has_ball, TAG_BALL)):
+        if present:
+            here = tag == t
+            cell = jnp.argmax(here, axis=-1)
+            on = jnp.any(here, axis=-1, keepdims=True).astype(jnp.float32)
+            parts += [jax.nn.one_hot(cell // W, H) * on, jax.nn.one_hot(cell % W, W) * on]
+    for r, c in b.door_cells:
+        i = r * W + c
+        parts.append(jax.nn.one_hot(jnp.where(tag[..., i] == TAG_PLAYER, 0, state[..., i]), 3))
+    return jnp.concatenate(parts, axis=-1)
+
+
+def ascii_grid(obs, H: int, W: int) -> str:
+    """A text picture of an observation (debugging): # wall, . floor, D/d door closed/open, K key,
+    B ball, G goal, P player."""
+    g = np.round(np.asarray(obs, np.float32).reshape(H, W, 3) * CHANNEL_MAX).astype(int)
+    ch = {TAG_FLOOR: ".", TAG_WALL: "#", TAG_KEY: "K", TAG_BALL: "B", TAG_GOAL: "G", TAG_PLAYER: "P"}
+    out = []
+    for r in range(H):
+        out.append("".join(("d" if g[r, c, 2] == 0 else "D") if g[r, c, 0] == TAG_DOOR
+                           else ch.get(int(g[r, c, 0]), "?") for c in range(W)))
+    return "\n".join(out)
