@@ -94,7 +94,7 @@ class Config:
     ucgr_candidates: str = _s("batch", "ucgr: score the last critic batch's positives, or a fresh buffer sample", choices=UCGR_CANDIDATES)
     ucgr_subset: int = _s(16, "ucgr: candidates each starting environment takes the argmin over (the batch "
                           "size: every env commands the batch's single argmin g*)", lo=1)
-    mega_kde_samples: int = _s(10_000, "mega: achieved goals the KDE is fitted on", lo=2)
+    mega_kde_samples: int = _s(500, "mega: achieved goals the KDE is fitted on (Pitis et al.: 10,000)", lo=2)
     mega_candidates: int = _s(500, "mega: fresh candidate achieved goals of each environment", lo=1)
     mega_bandwidth: float = _s(0.1, "mega: KDE bandwidth on standardised goals", lo=0.0, lo_open=True)
     mega_refit_every: Optional[int] = _s(None, "mega: refit the KDE and redraw the candidates every this many rounds "
