@@ -84,3 +84,31 @@ def test_fifo_overwrites_oldest():
     assert set(np.unique(np.asarray(buf.obs))) == {3.0, 4.0}
     g = replay.sample_goals(buf, jax.random.PRNGKey(0), 1000)
     assert set(np.unique(np.asarray(g))) == {3.0, 4.0}
+
+
+def test_navix_buffer_stores_uint8_and_trains_exactly_as_float32():
+    """Navix grids go into the buffer as uint8 (a quarter of the memory) and come back as the
+    very float32 the task made: a few rounds train to the same parameters bit for bit."""
+    import dataclasses
+
+    from ucgr.config import Config
+    from ucgr.train import make_train
+
+    cfg = Config(env="navix-empty-5x5", goal="full", method="ucgr", num_envs=8, unroll_length=4,
+                 updates_per_round=2, batch_size=16, hidden=16, layers=1, repr_dim=8, prefill_steps=64,
+                 buffer_size=512, num_evals=1, eval_episodes=2, steps=64 + 8 * 32)
+    results = {}
+    for compact in (True, False):
+        tr = make_train(cfg)
+        if not compact:
+            tr.task = dataclasses.replace(tr.task, obs_levels=None, goal_levels=None)
+        c = jax.jit(lambda k: tr.run_rounds(tr.init(k), 0, 4))(jax.random.PRNGKey(0))
+        results[compact] = c
+    assert results[True].buffer.obs.dtype == jnp.uint8 and results[True].buffer.next_goal.dtype == jnp.uint8
+    assert results[False].buffer.obs.dtype == jnp.float32
+    for a, b in zip(jax.tree.leaves(results[True].learner), jax.tree.leaves(results[False].learner)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    batch = replay.sample(results[True].buffer, jax.random.PRNGKey(1), 32, 0.9)
+    ref = replay.sample(results[False].buffer, jax.random.PRNGKey(1), 32, 0.9)
+    np.testing.assert_array_equal(np.asarray(batch.obs), np.asarray(ref.obs))
+    np.testing.assert_array_equal(np.asarray(batch.goal), np.asarray(ref.goal))

@@ -187,7 +187,8 @@ class Trainer:
             learner=self.learner.init(k_learn), env=env,
             t=jnp.zeros(cfg.num_envs, jnp.int32), ep_id=jnp.zeros(cfg.num_envs, jnp.int32),
             goal=start_goals,
-            buffer=replay.init(self.cap, cfg.num_envs, task.obs_dim, task.goal_dim, task.action_dim, task.discrete),
+            buffer=replay.init(self.cap, cfg.num_envs, task.obs_dim, task.goal_dim, task.action_dim, task.discrete,
+                               task.obs_levels, task.goal_levels),
             strat=strat, key=k_run, env_steps=jnp.zeros((), jnp.int32),
             visited=jnp.zeros(self.num_cells, bool), cmd=self._empty_cmd(), stats=self._zero_stats())
 

@@ -16,7 +16,7 @@ increase along time within an env, so the episode's last stored step is found by
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -29,6 +29,11 @@ class Buffer(NamedTuple):
     ep_id: jax.Array      # (C, E) int32, non-decreasing along time within an env
     ptr: jax.Array        # () int32, next slot to write
     count: jax.Array      # () int32, filled slots (<= C)
+    # Where set, obs (next_goal) * levels is a whole number in 0..255 for every stored value (Navix's
+    # symbolic grid): the buffer holds it as uint8, a quarter of float32, and hands back exactly the
+    # float32 it was given (x / levels recomputed as the task computed it).
+    obs_levels: Any = None    # (obs_dim,) float32 or None
+    goal_levels: Any = None   # (goal_dim,) float32 or None
 
 
 class Batch(NamedTuple):
@@ -43,17 +48,30 @@ def capacity_steps(buffer_size: int, num_envs: int, unroll_length: int) -> int:
     return rounds * unroll_length
 
 
-def init(cap: int, num_envs: int, obs_dim: int, goal_dim: int, action_dim: int, discrete: bool) -> Buffer:
+def init(cap: int, num_envs: int, obs_dim: int, goal_dim: int, action_dim: int, discrete: bool,
+         obs_levels=None, goal_levels=None) -> Buffer:
     act = (jnp.zeros((cap, num_envs), jnp.int32) if discrete
            else jnp.zeros((cap, num_envs, action_dim), jnp.float32))
+    store = lambda levels: jnp.float32 if levels is None else jnp.uint8
+    as_levels = lambda levels: None if levels is None else jnp.asarray(levels, jnp.float32)
     return Buffer(
-        obs=jnp.zeros((cap, num_envs, obs_dim), jnp.float32),
+        obs=jnp.zeros((cap, num_envs, obs_dim), store(obs_levels)),
         action=act,
-        next_goal=jnp.zeros((cap, num_envs, goal_dim), jnp.float32),
+        next_goal=jnp.zeros((cap, num_envs, goal_dim), store(goal_levels)),
         ep_id=jnp.zeros((cap, num_envs), jnp.int32),
         ptr=jnp.zeros((), jnp.int32),
         count=jnp.zeros((), jnp.int32),
+        obs_levels=as_levels(obs_levels),
+        goal_levels=as_levels(goal_levels),
     )
+
+
+def _encode(x, levels):
+    return x if levels is None else jnp.round(x * levels)
+
+
+def _decode(x, levels):
+    return x if levels is None else x.astype(jnp.float32) / levels
 
 
 def insert(buf: Buffer, obs, action, next_goal, ep_id) -> Buffer:
@@ -61,10 +79,10 @@ def insert(buf: Buffer, obs, action, next_goal, ep_id) -> Buffer:
     u = obs.shape[0]
     cap = buf.obs.shape[0]
     at = lambda a, x: jax.lax.dynamic_update_slice_in_dim(a, x.astype(a.dtype), buf.ptr, axis=0)
-    return Buffer(
-        obs=at(buf.obs, obs),
+    return buf._replace(
+        obs=at(buf.obs, _encode(obs, buf.obs_levels)),
         action=at(buf.action, action),
-        next_goal=at(buf.next_goal, next_goal),
+        next_goal=at(buf.next_goal, _encode(next_goal, buf.goal_levels)),
         ep_id=at(buf.ep_id, ep_id),
         ptr=(buf.ptr + u) % cap,
         count=jnp.minimum(buf.count + u, cap),
@@ -111,7 +129,8 @@ def sample(buf: Buffer, key, batch_size: int, gamma: float) -> Batch:
     k = truncated_geometric(k_off, gamma, n)
     p = _physical(buf, t)
     pg = _physical(buf, t + k - 1)
-    return Batch(obs=buf.obs[p, env], action=buf.action[p, env], goal=buf.next_goal[pg, env])
+    return Batch(obs=_decode(buf.obs[p, env], buf.obs_levels), action=buf.action[p, env],
+                 goal=_decode(buf.next_goal[pg, env], buf.goal_levels))
 
 
 def sample_goals(buf: Buffer, key, n: int):
@@ -119,4 +138,4 @@ def sample_goals(buf: Buffer, key, n: int):
     k_env, k_t = jax.random.split(key)
     env = jax.random.randint(k_env, (n,), 0, buf.obs.shape[1])
     t = jax.random.randint(k_t, (n,), 0, buf.count)
-    return buf.next_goal[_physical(buf, t), env]
+    return _decode(buf.next_goal[_physical(buf, t), env], buf.goal_levels)

@@ -51,4 +51,8 @@ class Task:
     # coding of a symbolic grid; None feeds the observation (goal) as it is
     obs_features: Optional[Callable[[jax.Array], jax.Array]] = None
     goal_features: Optional[Callable[[jax.Array], jax.Array]] = None
+    # optional: per-element levels such that obs * levels (goal * goal_levels) is always a whole
+    # number in 0..255 (Navix's scaled symbolic grid); the replay buffer then stores uint8
+    obs_levels: Optional[np.ndarray] = None
+    goal_levels: Optional[np.ndarray] = None
     notes: str = ""

@@ -137,6 +137,8 @@ def make_navix(name: str, goal: str = "substate", *, layout_seed: int = 0,
         xy_to_goal=xy_to_goal,
         obs_features=features,
         goal_features=features if goal == "full" else None,
+        obs_levels=np.tile(CHANNEL_MAX, H * W),
+        goal_levels=np.tile(CHANNEL_MAX, H * W) if goal == "full" else None,
         notes=(f"{navix_id(name)}, one fixed layout (layout_seed={layout_seed}); one evaluation "
                f"goal: easy and hard are the same set; scripted solution {len(b.plan)} actions; "
                f"episodes end at the time limit only"),
