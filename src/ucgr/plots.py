@@ -7,6 +7,7 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
+import matplotlib.ticker  # noqa: E402
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
@@ -81,6 +82,7 @@ def _frontier_panel(ax, picture, method):
     ok = np.isfinite(s)
     ax.scatter(v[ok] + 1, s[ok], s=3, alpha=0.4, lw=0)
     ax.set_xscale("log")
+    ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
     ax.set_xlabel("buffer goals in the candidate's cell (+1)", fontsize=6)
     ax.set_ylabel(_SCORE_LABEL.get(method, "score"), fontsize=6)
     ax.tick_params(labelsize=6)
