@@ -60,9 +60,9 @@ def curriculum_frame(trainer, picture: dict, path: Path, index: int):
     ax.set_yticks([])
     # The legend sits in a row above the maze, so the title is lifted clear of it; a grey legend
     # background keeps the white "achieved" dots visible there.
-    diversity = (f"\n{int(picture['distinct'])} distinct goals, top {100 * float(picture['top_share']):.0f}%"
+    diversity = (f": {int(picture['distinct'])} distinct goals, top {100 * float(picture['top_share']):.0f}%"
                  if "distinct" in picture else "")
-    ax.set_title(f"{task.name} {cfg.method}: evaluation {index}{diversity}", fontsize=9, pad=20)
+    ax.set_title(f"{task.name} {cfg.method}, evaluation {index}{diversity}", fontsize=8, pad=20)
     ax.legend(loc="lower left", fontsize=6, facecolor="0.6", framealpha=0.9, markerscale=1.5,
               bbox_to_anchor=(0, 1.02, 1, 0.2), ncol=3, mode="expand")
     fig.tight_layout()
