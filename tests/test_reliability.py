@@ -1,13 +1,20 @@
-"""Long runs survive: exact resume, SIGKILL, SIGINT, non-finite values."""
+"""Long runs survive: exact resume after SIGINT, SIGTERM and SIGKILL, a full disk, non-finite values;
+checkpoints (compact, pruned, every N evaluations), config files, --allow-change."""
 
+import errno
 import json
 import os
+import re
+import shutil
 import signal
 import subprocess
 import sys
 import time
 
+import numpy as np
+import pytest
 
+from ucgr import cli
 from ucgr.runner import run
 
 TIMING = {"wall_time", "steps_per_sec"}
@@ -16,16 +23,94 @@ TINY = ["--env", "pointmaze-u", "--method", "ucgr", "--num-envs", "16", "--unrol
         "--updates-per-round", "2", "--batch-size", "32", "--hidden", "32", "--repr-dim", "16",
         "--prefill-steps", "256", "--buffer-size", "4096", "--eval-episodes", "8", "--ucgr-subset", "4"]
 
+# The run the interruption tests stop and resume: 6 evaluations of 4 rounds each, one round a chunk
+# (so a stop lands inside an interval), a checkpoint every 2 evaluations. About 0.1 s an interval here.
+SIG = {"env": "pointmaze-u", "method": "ucgr", "num_envs": 16, "unroll_length": 8, "updates_per_round": 2,
+       "batch_size": 32, "hidden": 32, "repr_dim": 16, "prefill_steps": 256, "buffer_size": 4096,
+       "eval_episodes": 8, "ucgr_subset": 4, "steps": 256 + 6 * 4 * 128, "num_evals": 6, "checkpoint_every": 2,
+       "keep_checkpoints": 10}
+
+
+def _args(settings):
+    return [a for k, v in settings.items() for a in (f"--{k.replace('_', '-')}", str(v))]
+
+
+SIG_ARGS = _args(SIG)
+
 
 def _rows(d):
     return [{k: v for k, v in json.loads(line).items() if k not in TIMING}
             for line in (d / "metrics.jsonl").read_text().splitlines()]
 
 
+def _whole_rows(d) -> int:
+    p = d / "metrics.jsonl"
+    return p.read_text().count("\n") if p.exists() else 0
+
+
+def _names(d):
+    return sorted(p.name for p in (d / "checkpoints").glob("*"))
+
+
 def _ucgr(args, **kw):
     return subprocess.run([sys.executable, "-m", "ucgr.cli", "train", "--quiet", *args], capture_output=True,
                           text=True, **kw)
 
+
+def _train(*args):
+    """``ucgr train`` in this process (the compiled programs are shared with the other tests)."""
+    cli.main(["train", "--quiet", *args])
+
+
+def _exit_code(*args) -> int:
+    with pytest.raises(SystemExit) as e:
+        _train(*args)
+    return e.value.code
+
+
+def _wait(cond, p, what, timeout=120):
+    """Wait for ``cond()`` (a file the run writes) while the run ``p`` is still going."""
+    deadline = time.time() + timeout
+    while not cond():
+        assert p.poll() is None, f"the run ended (exit code {p.returncode}) before {what}"
+        assert time.time() < deadline, f"no {what} after {timeout} s"
+        time.sleep(0.01)
+
+
+@pytest.fixture(scope="module", autouse=True)
+def cache_every_program():
+    """This module's runs and subprocesses compile the same few programs again and again: keep even the
+    quick ones (under the command line's 1 s) in the session's compilation cache."""
+    import jax
+
+    old = jax.config.jax_persistent_cache_min_compile_time_secs
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    yield
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", old)
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """The SIG run done in one go (``ucgr train``, in this process): its directory."""
+    d = tmp_path_factory.mktemp("reference") / "run"
+    _train(*SIG_ARGS, "--run-dir", str(d))
+    assert [r["eval"] for r in _rows(d)] == [1, 2, 3, 4, 5, 6]
+    return d
+
+
+def _copy(reference, tmp_path, keep_until: int):
+    """The reference run as a SIGKILL after evaluation ``keep_until``'s checkpoint could leave it."""
+    d = tmp_path / "run"
+    shutil.copytree(reference, d)
+    for p in (d / "checkpoints").glob("*.npz"):
+        if int(p.name[5:10]) > keep_until:
+            p.unlink()
+    (d / "summary.json").unlink()
+    return d
+
+
+# ------------------------------------------------------------------------------------------------
+# interruptions: the resumed run's rows are the uninterrupted run's
 
 def test_resume_is_bit_exact(tiny_cfg, tmp_path):
     cfg = tiny_cfg.replace(method="mega", num_evals=4, steps=256 + 4 * 3 * 128, keep_checkpoints=10)
@@ -43,43 +128,240 @@ def test_resume_is_bit_exact(tiny_cfg, tmp_path):
     assert _rows(tmp_path / "whole") == _rows(part)
 
 
-def test_sigkill_then_resume(tmp_path):
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_signal_between_evaluations_then_resume_equals_the_run_in_one_go(sig, reference, tmp_path, capsys):
     d = tmp_path / "run"
-    args = TINY + ["--steps", str(256 + 40 * 128 * 2), "--num-evals", "40", "--run-dir", str(d)]
-    p = subprocess.Popen([sys.executable, "-m", "ucgr.cli", "train", "--quiet", *args],
-                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.time() + 120
-    while time.time() < deadline and not list((d / "checkpoints").glob("ckpt_0000[3-9]*.npz")):
-        time.sleep(0.2)
-    p.send_signal(signal.SIGKILL)
-    p.wait()
-    assert list((d / "checkpoints").glob("*.npz")), "no checkpoint before the kill"
-    # metrics files hold only whole rows
-    for line in (d / "metrics.jsonl").read_text().splitlines():
-        json.loads(line)
-    lines = (d / "metrics.csv").read_text().splitlines()
-    assert all(len(x.split(",")) == len(lines[0].split(",")) for x in lines)
-    r = _ucgr(["--resume", str(d)], timeout=300)
-    assert r.returncode == 0, r.stderr
-    rows = _rows(d)
-    assert [x["eval"] for x in rows] == list(range(1, 41))
-
-
-def test_sigint_writes_checkpoint_and_says_how_to_resume(tmp_path):
-    d = tmp_path / "run"
-    args = TINY + ["--steps", str(256 + 200 * 128 * 2), "--num-evals", "200", "--run-dir", str(d)]
-    p = subprocess.Popen([sys.executable, "-m", "ucgr.cli", "train", "--quiet", *args],
+    p = subprocess.Popen([sys.executable, "-m", "ucgr.cli", "train", "--quiet", *SIG_ARGS, "--run-dir", str(d)],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.time() + 120
-    while time.time() < deadline and not (d / "metrics.jsonl").exists():
-        time.sleep(0.2)
-    p.send_signal(signal.SIGINT)
+    _wait(lambda: _whole_rows(d) >= 1, p, "the first metrics row")
+    assert p.poll() is None
+    p.send_signal(sig)
     _, err = p.communicate(timeout=120)
     assert p.returncode == 130, err
-    assert "Resume with: ucgr train --resume" in err
     assert "Traceback" not in err
-    assert list((d / "checkpoints").glob("*.npz"))
+    assert "stopping at the next safe point" in err
+    m = re.search(r"ucgr: interrupted; checkpoint (ckpt_(\d{5})_(\d{3})\.npz) written\. Resume with: "
+                  r"ucgr train --resume (\S+)$", err.strip())
+    assert m, err
+    name, e, q = m.group(1), int(m.group(2)), int(m.group(3))
+    # written at the signal: inside an interval (chunk >= 1), after the evaluations that have rows
+    assert q >= 1 and 1 <= e < SIG["num_evals"], name
+    assert {r["eval"] for r in _rows(d)} == set(range(1, e + 1))
+    assert _names(d)[-1] == name and m.group(4) == str(d)
+    capsys.readouterr()
+    _train("--resume", str(d))
+    assert f"resumed from {name}: evaluation {e}, chunk {q}" in capsys.readouterr().out
+    assert _rows(d) == _rows(reference)
 
+
+def test_sigkill_then_resume_equals_the_run_in_one_go(reference, tmp_path, capsys):
+    d = tmp_path / "run"
+    p = subprocess.Popen([sys.executable, "-m", "ucgr.cli", "train", "--quiet", *SIG_ARGS, "--run-dir", str(d)],
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    _wait(lambda: (d / "checkpoints" / "ckpt_00002_000.npz").exists(), p, "the checkpoint of evaluation 2")
+    assert p.poll() is None, "the run had ended before the kill"
+    p.kill()
+    p.wait()
+    assert p.returncode == -signal.SIGKILL
+    evals = [r["eval"] for r in _rows(d)]   # whole rows only
+    assert evals and max(evals) < SIG["num_evals"] and not (d / "summary.json").exists()
+    lines = (d / "metrics.csv").read_text().splitlines()
+    assert all(len(x.split(",")) == len(lines[0].split(",")) for x in lines)
+    last = sorted(p.name for p in (d / "checkpoints").glob("*.npz"))[-1]
+    capsys.readouterr()
+    _train("--resume", str(d))
+    m = re.search(r"resumed from (ckpt_(\d{5})_000\.npz)", capsys.readouterr().out)
+    assert m and m.group(1) == last and int(m.group(2)) >= 2
+    assert _rows(d) == _rows(reference)
+    assert not list((d / "checkpoints").glob("*.tmp"))
+
+
+def test_second_ctrl_c_stops_at_once(tmp_path, monkeypatch, capsys):
+    """The first Ctrl-C asks for a stop at the next safe point; a second one, before it, stops the run
+    where it is: no checkpoint is written and no further chunk is trained."""
+    from ucgr import checkpoint as ckpt
+    from ucgr import runner
+
+    real_write, chunks_after = runner.MetricsWriter.write, []
+
+    def write_then_ctrl_c_twice(self, rows):
+        real_write(self, rows)
+        if rows[0]["eval"] == 1:
+            stop = signal.getsignal(signal.SIGINT).__self__   # the run's StopOnSignal
+            os.kill(os.getpid(), signal.SIGINT)
+            deadline = time.time() + 10
+            while not stop.requested and time.time() < deadline:
+                time.sleep(0.001)
+            assert stop.requested
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(10)   # the KeyboardInterrupt lands here
+            chunks_after.append("not stopped")
+
+    real_save = ckpt.save
+    monkeypatch.setattr(runner.MetricsWriter, "write", write_then_ctrl_c_twice)
+    monkeypatch.setattr(ckpt, "save", lambda *a, **k: chunks_after.append("saved") or real_save(*a, **k))
+    d = tmp_path / "run"
+    t0 = time.time()
+    assert _exit_code(*SIG_ARGS, "--run-dir", str(d)) == 130
+    assert time.time() - t0 < 60 and not chunks_after
+    assert capsys.readouterr().err.strip() == "ucgr: interrupted"
+    assert not list((d / "checkpoints").glob("*.npz"))
+    assert [r["eval"] for r in _rows(d)] == [1]
+
+
+def test_torn_last_metrics_row_is_dropped_on_resume(reference, tmp_path):
+    d = _copy(reference, tmp_path, keep_until=4)
+    whole = [line for line in (d / "metrics.jsonl").read_text().splitlines() if json.loads(line)["eval"] <= 4]
+    (d / "metrics.jsonl").write_text("\n".join(whole) + "\n" + '{"seed": 0, "eval": 5, "env_st')
+    csv = (d / "metrics.csv").read_text().splitlines()
+    (d / "metrics.csv").write_text("\n".join(csv[:5]) + "\n" + csv[5][:10])
+    _train("--resume", str(d))
+    assert _rows(d) == _rows(reference)
+    lines = (d / "metrics.csv").read_text().splitlines()
+    assert len(lines) == 7 and all(len(x.split(",")) == len(lines[0].split(",")) for x in lines)
+
+
+# ------------------------------------------------------------------------------------------------
+# checkpoints: every N evaluations, the newest K kept, compact and exact
+
+def _carry(rng, filled, seeds=2, cap=12, envs=3):
+    """A carry shaped like the trainer's: a buffer (seed, slot, env, ...) filled up to ``filled`` slots."""
+    from collections import namedtuple
+
+    from ucgr.crl.buffer import Buffer
+
+    def slots(*shape, dtype=np.float32, values=None):
+        x = np.zeros((seeds, cap, envs) + shape, dtype)
+        part = (seeds, filled, envs) + shape
+        x[:, :filled] = values(part) if values else rng.normal(size=part)
+        return x
+
+    buf = Buffer(obs=slots(200, values=lambda s: rng.integers(0, 11, s)),   # grid codes (as floats)
+                 action=slots(dtype=np.int32, values=lambda s: rng.integers(0, 7, s)),
+                 next_goal=slots(2), ep_id=slots(dtype=np.int32, values=lambda s: rng.integers(0, 3, s)),
+                 ptr=np.full(seeds, filled % cap, np.int32), count=np.full(seeds, filled, np.int32))
+    C = namedtuple("C", "buffer onehot small wide cont key flags")
+    return C(buf, (rng.random((seeds, 3000)) < 0.1).astype(np.float32),
+             rng.integers(-3, 200, (seeds, 3000)).astype(np.float32),
+             rng.integers(-1000, 30000, (seeds, 3000)).astype(np.int32),
+             rng.normal(size=(seeds, 3000)).astype(np.float32),
+             rng.integers(0, 2 ** 32, (seeds, 3000), dtype=np.uint32), rng.random((seeds, 5000)) < 0.5)
+
+
+def _same_bits(a, b):
+    a, b = np.asarray(a), np.asarray(b)
+    return a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
+
+
+def test_compact_checkpoints_restore_bit_for_bit(tmp_path):
+    """The buffer's filled part only; 0/1 arrays as bits; whole numbers as uint8/int16; the rest as it
+    is. Edge cases (-0.0, NaN, a fraction the first look missed) restore exactly too, and a format-1
+    checkpoint (every leaf whole) still loads."""
+    import jax
+
+    from ucgr import checkpoint as ckpt
+
+    rng = np.random.default_rng(0)
+    like_of = lambda c: jax.tree.map(lambda x: jax.ShapeDtypeStruct(np.shape(x), np.asarray(x).dtype), c)
+    c = _carry(rng, filled=5)
+    path = ckpt.save(tmp_path / "a", c, 3, 1, keep=1)
+    got, e, q, found = ckpt.load_latest(tmp_path / "a", like_of(c))
+    assert (e, q, found) == (3, 1, path)
+    assert all(_same_bits(x, y) for x, y in zip(jax.tree.leaves(c), jax.tree.leaves(got)))
+    with np.load(path) as z:
+        meta = json.loads(str(z["meta"][()]))["leaves"]
+        encs = {i: meta.get(f"leaf_{i:05d}", {}).get("enc") for i in range(len(jax.tree.leaves(c)))}
+        assert z["leaf_00000"].shape == (2, 5, 3, 200) and z["leaf_00000"].dtype == np.uint8   # filled part, uint8
+    # obs, action, next_goal, ep_id, ptr, count, onehot, small, wide, cont, key, flags
+    assert [encs[i] for i in range(12)] == ["int", None, None, None, None, None, "bits", "int", "int", None,
+                                            None, "bits"]
+    whole = sum(np.asarray(x).nbytes for x in jax.tree.leaves(c))
+    assert path.stat().st_size < 0.5 * whole
+
+    # edge cases, leaf by leaf
+    late = np.repeat(np.float32(3), 80000)
+    late[-1] = 2.5   # a fraction after the first 65,536 elements (the first look)
+    nz = np.abs(np.round(rng.normal(size=5000))).astype(np.float32)
+    nz[17] = -0.0
+    nan = nz.copy()
+    nan[5] = np.nan
+    for name, x in {"a late fraction": late, "negative zero": nz, "nan": nan,
+                    "float64 ints": np.arange(5000, dtype=np.float64), "int64": np.arange(-2500, 2500)}.items():
+        stored, m = ckpt._encode(x, None)
+        assert _same_bits(ckpt._decode(stored, m, x.dtype), x), name
+        assert (m is None) == (name in ("a late fraction", "negative zero", "nan")), name
+    # a buffer whose unfilled slots are not all zero (here a -0.0) is kept whole
+    c2 = _carry(rng, filled=5)
+    c2.buffer.next_goal[0, 9, 0, 0] = -0.0
+    stored, m = ckpt._encode(c2.buffer.next_goal, (1, 5))
+    assert stored.shape == c2.buffer.next_goal.shape and _same_bits(ckpt._decode(stored, m, np.float32),
+                                                                     c2.buffer.next_goal)
+    # format 1: what earlier releases wrote
+    (tmp_path / "old").mkdir()
+    with open(tmp_path / "old" / "ckpt_00002_000.npz", "wb") as f:
+        np.savez(f, evals=2, chunks=0, **{f"leaf_{i:05d}": np.asarray(x) for i, x in enumerate(jax.tree.leaves(c))})
+    got, e, q, _ = ckpt.load_latest(tmp_path / "old", like_of(c))
+    assert (e, q) == (2, 0) and all(_same_bits(x, y) for x, y in zip(jax.tree.leaves(c), jax.tree.leaves(got)))
+
+
+# ------------------------------------------------------------------------------------------------
+# a full disk mid-run: one line, exit code 4, the last good checkpoint and every whole row kept
+
+def _fail_fsync(monkeypatch, suffix: str, nth: int = 1):
+    """os.fsync of the ``nth`` file whose name ends with ``suffix`` fails with ENOSPC (what a full disk
+    does to a write that the page cache took); every other file is synced for real."""
+    if not os.path.isdir("/proc/self/fd"):
+        pytest.skip("needs /proc/self/fd")
+    real, seen = os.fsync, []
+
+    def fsync(fd):
+        if os.readlink(f"/proc/self/fd/{fd}").endswith(suffix):
+            seen.append(fd)
+            if len(seen) == nth:
+                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        return real(fd)
+
+    monkeypatch.setattr(os, "fsync", fsync)
+    return seen
+
+
+def test_disk_full_at_a_checkpoint_stops_with_one_line_and_resumes(reference, tmp_path, monkeypatch, capsys):
+    d = tmp_path / "run"
+    _fail_fsync(monkeypatch, "ckpt_00004_000.npz.tmp")
+    assert _exit_code(*SIG_ARGS, "--run-dir", str(d)) == 4
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    m = re.fullmatch(r"ucgr: error: disk full: writing checkpoint ckpt_00004_000\.npz needs ([\d,]+) bytes "
+                     r"\(.+\) in (\S+), [\d,]+ bytes free; kept the last good checkpoint ckpt_00002_000\.npz and "
+                     r"4 evaluation\(s\) of metrics rows; free space, then resume with: ucgr train --resume (\S+)", err)
+    assert m, err
+    assert m.group(2) == str(d / "checkpoints") and m.group(3) == str(d)
+    assert _names(d) == ["ckpt_00002_000.npz"]   # no partial file
+    assert _rows(d) == _rows(reference)[:4]
+    monkeypatch.undo()
+    _train("--resume", str(d))
+    assert _rows(d) == _rows(reference)
+    need, real = int(m.group(1).replace(",", "")), (d / "checkpoints" / "ckpt_00004_000.npz").stat().st_size
+    assert real <= need <= real + 16384, (need, real)
+
+
+def test_disk_full_at_a_metrics_row_keeps_only_whole_rows(reference, tmp_path, monkeypatch, capsys):
+    d = tmp_path / "run"
+    _fail_fsync(monkeypatch, "metrics.jsonl", nth=3)   # evaluation 3's rows: the csv took them, the jsonl fails
+    assert _exit_code(*SIG_ARGS, "--run-dir", str(d)) == 4
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert re.fullmatch(rf"ucgr: error: disk full: writing the metrics rows of evaluation 3 needs [\d,]+ bytes "
+                        rf"\(.+ KiB\) in {re.escape(str(d))}, [\d,]+ bytes free; kept the last good checkpoint "
+                        rf"ckpt_00002_000\.npz and 2 evaluation\(s\) of metrics rows; free space, then resume with: "
+                        rf"ucgr train --resume {re.escape(str(d))}", err), err
+    assert _rows(d) == _rows(reference)[:2]
+    assert len((d / "metrics.csv").read_text().splitlines()) == 1 + 2   # cut back too: no half-written row
+    assert _names(d) == ["ckpt_00002_000.npz"]
+
+
+# ------------------------------------------------------------------------------------------------
+# bad values, changed settings, config files
 
 def test_non_finite_stops_with_exit_3_and_keeps_last_checkpoint(tmp_path):
     d = tmp_path / "run"
@@ -94,8 +376,54 @@ def test_non_finite_stops_with_exit_3_and_keeps_last_checkpoint(tmp_path):
     assert len(_rows(d)) == 3
 
 
-def test_resume_refuses_changed_config(tmp_path, tiny_cfg):
-    d = tmp_path / "run"
-    run(tiny_cfg, progress=False, run_dir=d)
-    r = _ucgr(["--resume", str(d), "--critic-lr", "0.001"])
-    assert r.returncode == 2 and "--allow-change critic_lr" in r.stderr, r.stderr
+def test_checkpoint_settings_and_allow_change(reference, tmp_path, monkeypatch, capsys):
+    """--checkpoint-every N writes a checkpoint every N evaluations and at the last; --keep-checkpoints K
+    keeps the newest K; on --resume a changed setting is refused unless --allow-change names it, and
+    is then used and recorded. A new run into a run directory that holds one is refused."""
+    from ucgr import checkpoint as ckpt
+
+    assert _names(reference) == ["ckpt_00002_000.npz", "ckpt_00004_000.npz", "ckpt_00006_000.npz"]  # every 2
+    d = _copy(reference, tmp_path, keep_until=2)
+    assert _exit_code(*SIG_ARGS, "--run-dir", str(d)) == 2   # a new run over it: refused
+    assert capsys.readouterr().err.strip() == (f"ucgr: error: the run directory {d} holds an earlier run (metrics "
+                                               f"rows or checkpoints); continue it with ucgr train --resume {d}, or "
+                                               f"choose another --run-dir")
+    assert _exit_code("--resume", str(d), "--keep-checkpoints", "1") == 2
+    assert capsys.readouterr().err.strip() == ("ucgr: error: cannot resume with a changed configuration: "
+                                               "keep_checkpoints was 10, now 1; pass --allow-change "
+                                               "keep_checkpoints to allow it")
+    assert _exit_code("--resume", str(d), "--keep-checkpoints", "1", "--allow-change", "keep_checkpoint") == 2
+    assert "--allow-change: unknown setting 'keep_checkpoint'" in capsys.readouterr().err
+    saved, real_save = [], ckpt.save
+    monkeypatch.setattr(ckpt, "save", lambda ckdir, carry, e, q, keep: saved.append((e, q, keep)) or
+                        real_save(ckdir, carry, e, q, keep))
+    _train("--resume", str(d), "--keep-checkpoints", "1", "--checkpoint-every", "3",
+           "--allow-change", "keep_checkpoints,checkpoint-every")
+    assert saved == [(3, 0, 1), (6, 0, 1)]   # every 3rd evaluation (and the last)
+    assert _names(d) == ["ckpt_00006_000.npz"]   # only the newest kept: 2 and 3 removed
+    assert _rows(d) == _rows(reference)   # checkpoints change nothing in the results
+    assert {k: json.loads((d / "config.json").read_text())[k] for k in ("keep_checkpoints", "checkpoint_every")} == \
+        {"keep_checkpoints": 1, "checkpoint_every": 3}
+    last = json.loads((d / "resumes.jsonl").read_text().splitlines()[-1])
+    assert last["checkpoint"] == "ckpt_00002_000.npz" and last["changed"] == {"checkpoint_every": [2, 3],
+                                                                              "keep_checkpoints": [10, 1]}
+
+
+def test_yaml_and_json_config_files(reference, tmp_path, monkeypatch):
+    """--config FILE takes the flags' names (hyphens or underscores) and gives the run the flags give
+    it; a flag typed on top of the file wins."""
+    from ucgr import runner
+
+    want = {k: v for k, v in json.loads((reference / "config.json").read_text()).items()
+            if k not in ("run_dir", "resolved")}
+    got = []
+    monkeypatch.setattr(runner, "run", lambda cfg, seeds, **kw: got.append({**cfg.to_dict(), "seeds": seeds}) or
+                        runner.RunResult(run_dir=tmp_path, rows=[{"eval": 1, "easy/success": 0.0,
+                                                                  "hard/success": 0.0}]))
+    yaml_text = "# settings\n" + "".join(f"{k.replace('_', '-')}: {v}\n" for k, v in SIG.items())
+    json_text = json.dumps({**SIG, "steps": 999, "num_evals": 3})
+    for name, text, extra in (("c.yaml", yaml_text, []), ("c.yml", yaml_text, []),
+                              ("c.json", json_text, ["--steps", str(SIG["steps"]), "--num-evals", "6"])):
+        (tmp_path / name).write_text(text)
+        _train("--config", str(tmp_path / name), *extra, "--run-dir", str(reference))
+        assert {k: v for k, v in got.pop().items() if k != "run_dir"} == want, name

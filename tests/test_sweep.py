@@ -11,7 +11,20 @@ from ucgr.config import ConfigError
 
 TINY = dict(num_envs=16, unroll_length=8, updates_per_round=2, batch_size=32, hidden=32, layers=1, repr_dim=16,
             prefill_steps=256, buffer_size=4096, num_evals=2, eval_episodes=8, steps=256 + 2 * 128,
-            mega_kde_samples=64, mega_pool=64, mega_candidates=8, ucgr_subset=4)
+            mega_kde_samples=64, mega_candidates=8, ucgr_subset=4)
+
+
+
+@pytest.fixture(scope="module", autouse=True)
+def cache_every_program():
+    """This module's runs compile the same few programs again and again: keep even the quick ones
+    (under the command line's 1 s) in the session's compilation cache."""
+    import jax
+
+    old = jax.config.jax_persistent_cache_min_compile_time_secs
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    yield
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", old)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -330,3 +343,149 @@ def test_a_navix_run_before_the_action_heads_is_not_taken_for_a_new_one(tmp_path
         assert sw._same(cell, d) is same, env
         old = saved_config(saved)
         assert (old.sa_encoder, old.actor_random_goals) == (("concat", 0.0) if env.startswith("navix") else (None, None))
+
+
+# ---------------------------------------------------------------------------------------------
+# reliability: cells in worker processes, a cell interrupted mid-run, a cell stopped by a full disk
+
+_CELLS = ["--env", "pointmaze-u", "--set", "desired=easy", "--seeds", "1", "--fast-compile", "--quiet", "--no-plot"]
+
+
+def _cell_rows(d):
+    return [{k: v for k, v in json.loads(line).items() if k not in ("wall_time", "steps_per_sec")}
+            for line in (d / "metrics.jsonl").read_text().splitlines()]
+
+
+@pytest.fixture(scope="module")
+def two_jobs(tmp_path_factory):
+    """`ucgr sweep --jobs 2`: the two cells of the tests above, each in its own worker process (the
+    reference rows of the tests below). Returns (folder, what it printed)."""
+    import contextlib
+    import io
+
+    out = tmp_path_factory.mktemp("jobs") / "sw"
+    text = io.StringIO()
+    with contextlib.redirect_stdout(text):
+        cli.main(["sweep", *_CELLS, "--method", "crl,ucgr", "--jobs", "2", "--out", str(out), *_set_args(TINY)])
+    return out, text.getvalue()
+
+
+def test_sweep_with_two_jobs(two_jobs):
+    out, text = two_jobs
+    assert "running in 2 worker processes" in text
+    assert "2 of 2 cells finished" in text and "0 failed" in text
+    assert json.loads((out / "status.json").read_text())["counts"] == {"done": 2}
+    for name in ("pointmaze-u__substate__crl-easy", "pointmaze-u__substate__ucgr"):
+        assert (out / name / sw.DONE).is_file()
+        assert [r["eval"] for r in _cell_rows(out / name)] == [1, 2]
+
+
+def _ctrl_c_after_first_row(monkeypatch, cell: str):
+    """SIGINT to this process right after ``cell`` wrote its first metrics row (as Ctrl-C would)."""
+    import os
+    import signal
+    import time
+
+    from ucgr import runner
+
+    real = runner.MetricsWriter.write
+
+    def write(self, rows):
+        real(self, rows)
+        if cell in str(self.jsonl_path) and rows[0]["eval"] == 1:
+            stop = signal.getsignal(signal.SIGINT).__self__
+            os.kill(os.getpid(), signal.SIGINT)
+            deadline = time.time() + 10
+            while not stop.requested and time.time() < deadline:
+                time.sleep(0.001)
+
+    monkeypatch.setattr(runner.MetricsWriter, "write", write)
+
+
+def test_sweep_cell_interrupted_mid_run_resumes_where_it_stopped(two_jobs, tmp_path, monkeypatch, capsys):
+    from ucgr import checkpoint as ckpt
+    from ucgr import runner
+
+    cells = sw.expand(["pointmaze-u"], ["ucgr"], ["substate"], 1, TINY)
+    name = cells[0].name
+    out = tmp_path / "sw"
+    _ctrl_c_after_first_row(monkeypatch, name)
+    with pytest.raises(runner.Interrupted, match=f"sweep interrupted during cell {name}"):
+        sw.run_sweep(cells, out, fast=True, progress=False)
+    assert json.loads((out / "status.json").read_text())["cells"][name]["state"] == "interrupted"
+    last = ckpt.latest(out / name / "checkpoints")
+    assert ckpt.position(last) == (1, 1), last   # written at the stop: after evaluation 1, in interval 2
+    assert [r["eval"] for r in _cell_rows(out / name)] == [1]
+    monkeypatch.undo()
+    capsys.readouterr()
+    sw.run_sweep(cells, out, fast=True, progress=False)
+    text = capsys.readouterr().out
+    assert f"[1/1] resume {name}" in text and f"resumed from {last.name}" in text
+    assert _cell_rows(out / name) == _cell_rows(two_jobs[0] / name)
+
+
+def test_disk_full_cell_is_stopped_not_failed_and_resumes(two_jobs, tmp_path, monkeypatch, capsys):
+    import errno
+    import os
+
+    name = "pointmaze-u__substate__crl-easy"
+    out = tmp_path / "sw"
+    args = ["sweep", *_CELLS, "--method", "crl", "--out", str(out), *_set_args(TINY)]
+    real_fsync = os.fsync
+
+    def fsync(fd):   # the cell's last checkpoint: the disk is full
+        if os.readlink(f"/proc/self/fd/{fd}").endswith(f"{name}/checkpoints/ckpt_00002_000.npz.tmp"):
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        return real_fsync(fd)
+
+    if not os.path.isdir("/proc/self/fd"):
+        pytest.skip("needs /proc/self/fd")
+    monkeypatch.setattr(os, "fsync", fsync)
+    with pytest.raises(SystemExit) as e:
+        cli.main(args)
+    assert e.value.code == 4
+    got = capsys.readouterr()
+    assert f"[1/1] stopped: disk full {name}: disk full: writing checkpoint ckpt_00002_000.npz needs" in got.out
+    assert "FAILED" not in got.out
+    assert got.err.strip() == (f"ucgr: error: sweep stopped: disk full during cell {name} (its last good checkpoint "
+                               f"and metrics rows are kept); free space, then run the same ucgr sweep command again "
+                               f"to resume it")
+    status = json.loads((out / "status.json").read_text())["cells"][name]
+    assert status["state"] == "stopped" and status["reason"] == "disk full"
+    assert not (out / name / "error.txt").exists() and not (out / name / sw.DONE).exists()
+    assert [p.name for p in (out / name / "checkpoints").iterdir()] == ["ckpt_00001_000.npz"]
+    monkeypatch.undo()
+    cli.main(args)
+    assert f"[1/1] resume {name}" in capsys.readouterr().out
+    assert (out / name / sw.DONE).is_file()
+    assert _cell_rows(out / name) == _cell_rows(two_jobs[0] / name)
+
+
+def test_a_full_disk_stops_the_sweep_and_the_cell_runs_again(tmp_path, monkeypatch, capsys):
+    """The other cells would need the same disk: the sweep stops at the stopped cell (exit code 4),
+    the cells after it stay pending, and started again it runs them all."""
+    from ucgr import runner
+
+    calls = []
+
+    def fake(cfg, seeds=None, run_dir=None, resume=False, **kw):
+        calls.append((cfg.method, resume))
+        if len(calls) == 1:
+            raise runner.DiskFull("disk full: writing checkpoint ckpt_00001_000.npz needs 1,000 bytes")
+        run_dir.mkdir(parents=True, exist_ok=True)
+        (run_dir / "config.json").write_text(json.dumps({**cfg.to_dict(), "seeds": seeds}))
+        rows = [{"seed": s, "eval": 1, "env_steps": 512, "easy/success": 0.5, "hard/success": 0.25} for s in seeds]
+        return runner.RunResult(run_dir=run_dir, rows=rows, wall_time=1.0, env_steps=512)
+
+    monkeypatch.setattr(runner, "run", fake)
+    args = ["sweep", "--env", "pointmaze-u", "--method", "mega,ucgr", "--quiet", "--no-plot", "--out", str(tmp_path),
+            *_set_args(TINY)]
+    with pytest.raises(SystemExit) as e:
+        cli.main(args)
+    assert e.value.code == 4 and calls == [("mega", False)]
+    status = json.loads((tmp_path / "status.json").read_text())["cells"]
+    assert status["pointmaze-u__substate__mega"]["state"] == "stopped"
+    assert status["pointmaze-u__substate__ucgr"]["state"] == "pending"
+    cli.main(args)
+    assert calls[1:] == [("mega", False), ("ucgr", False)]   # nothing to resume from: run again
+    assert json.loads((tmp_path / "status.json").read_text())["counts"] == {"done": 2}

@@ -1,7 +1,9 @@
 """The ``ucgr`` command line. One flag per Config field, generated from the dataclass.
 
 Every user error (unknown task, setting out of range, bad config file, ...) is a one-line message
-on stderr and exit code 2, raised before anything is compiled.
+on stderr and exit code 2, raised before anything is compiled. Other exit codes: 1 some cells of a
+sweep failed, 3 a non-finite value, 4 a full disk mid-run (the run or sweep resumes once there is
+space), 130 interrupted (docs/reliability.md).
 """
 
 from __future__ import annotations
@@ -212,7 +214,7 @@ def envs():
             click.echo(f"{name:24s} goals: {', '.join(spaces):15s} {desc}")
         elif name.startswith("navix-"):
             # Building a Navix task compiles its layout: list it from its spec instead.
-            from ucgr.envs import navix_tasks
+            from ucgr.envs import navix as navix_tasks
 
             click.echo(f"{name:24s} goals: {', '.join(spaces):15s} eval: easy = hard (the same 1 goal: a state "
                        f"that solves the task); episode {navix_tasks.default_episode_length(name)} steps; {desc}")
@@ -229,7 +231,7 @@ def envs():
             sets = ", ".join(f"{k} ({len(v)} goals)" for k, v in t.eval_goals.items())
             click.echo(f"{name:24s} goals: {', '.join(spaces):15s} eval: {sets}; "
                        f"episode {t.episode_length} steps; {desc}")
-    click.echo("other Navix sizes: " + ", ".join(n for n in __import__("ucgr.envs.navix_tasks", fromlist=["names"]).names()
+    click.echo("other Navix sizes: " + ", ".join(n for n in __import__("ucgr.envs.navix", fromlist=["names"]).names()
                                                  if n not in TASKS))
     from ucgr.config import Config, ratio_text, resolve
 
@@ -408,11 +410,14 @@ def main(argv=None):
         click.echo("ucgr: interrupted", err=True)
         sys.exit(130)
     except Exception as e:
-        from ucgr.runner import Interrupted, NonFiniteError
+        from ucgr.runner import DiskFull, Interrupted, NonFiniteError
 
         if isinstance(e, NonFiniteError):
             click.echo(f"ucgr: error: {e}", err=True)
             sys.exit(3)
+        if isinstance(e, DiskFull):
+            click.echo(f"ucgr: error: {' '.join(str(e).split())}", err=True)
+            sys.exit(4)
         if isinstance(e, Interrupted):
             click.echo(f"ucgr: {e}", err=True)
             sys.exit(130)

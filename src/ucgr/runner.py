@@ -3,11 +3,16 @@
 The driver calls the Trainer's pure pieces, vmapped over seeds, chunk by chunk; between chunks it
 only updates the progress bar, and after each evaluation it appends one whole row per seed to the
 metrics files (flushed and fsynced, so an interrupted run leaves only whole rows behind).
+
+Exit codes of ``ucgr train`` (see docs/reliability.md): 2 bad input (ConfigError), 3 a non-finite
+value (NonFiniteError), 4 a full disk mid-run (DiskFull), 130 interrupted (Interrupted).
 """
 
 from __future__ import annotations
 
+import contextlib
 import datetime as _dt
+import errno as _errno
 import json
 import os
 import time
@@ -61,26 +66,58 @@ class MetricsWriter:
     def truncate(self, evals: int) -> list[dict]:
         """Keep only rows of evaluations <= evals (those after a checkpoint are redone on resume)."""
         rows = [r for r in self.read() if r["eval"] <= evals]
-        for path in (self.csv_path, self.jsonl_path):
-            if path.exists():
-                path.unlink()
-        if rows:
-            self.columns = None
-            self.write(rows)
+        self.columns = list(rows[0].keys()) if rows else None
+        # Written beside and renamed over: a failed write (a full disk) leaves the old files as they were.
+        tmps = [(path, path.with_name(path.name + ".tmp")) for path in (self.csv_path, self.jsonl_path)]
+        try:
+            if rows:
+                for (_, tmp), (_, text) in zip(tmps, self._texts(rows, header=True)):
+                    with open(tmp, "w") as f:
+                        f.write(text)
+                        f.flush()
+                        os.fsync(f.fileno())
+            for path, tmp in tmps:
+                if rows:
+                    os.replace(tmp, path)
+                else:
+                    path.unlink(missing_ok=True)
+        finally:
+            for _, tmp in tmps:
+                tmp.unlink(missing_ok=True)
         return rows
 
-    def write(self, rows: list[dict]):
+    def texts(self, rows: list[dict]) -> list[tuple[Path, str]]:
+        """(file, text to append) for each of the two files."""
         if self.columns is None:
             self.columns = list(rows[0].keys())
-            if not self.csv_path.exists():
-                self.csv_path.write_text(",".join(self.columns) + "\n")
-        csv_text = "".join(",".join(_fmt(r[c]) for c in self.columns) + "\n" for r in rows)
+        return self._texts(rows, header=not self.csv_path.exists())
+
+    def _texts(self, rows, header: bool):
+        csv_text = (",".join(self.columns) + "\n" if header else "") + "".join(
+            ",".join(_fmt(r[c]) for c in self.columns) + "\n" for r in rows)
         json_text = "".join(json.dumps(r) + "\n" for r in rows)
-        for path, text in ((self.csv_path, csv_text), (self.jsonl_path, json_text)):
-            with open(path, "a") as f:
-                f.write(text)
-                f.flush()
-                os.fsync(f.fileno())
+        return [(self.csv_path, csv_text), (self.jsonl_path, json_text)]
+
+    def write(self, rows: list[dict]):
+        """Append ``rows`` to both files, or (an OSError, e.g. a full disk) to neither: each file is
+        cut back to what it held before, so only whole rows remain, and the error is raised."""
+        texts = self.texts(rows)
+        before = []
+        try:
+            for path, text in texts:
+                before.append((path, path.stat().st_size if path.exists() else None))
+                with open(path, "a") as f:
+                    f.write(text)
+                    f.flush()
+                    os.fsync(f.fileno())
+        except OSError:
+            for path, size in before:
+                with contextlib.suppress(OSError):
+                    if size is None:
+                        path.unlink(missing_ok=True)
+                    else:
+                        os.truncate(path, size)
+            raise
 
 
 def _fmt(v) -> str:
@@ -100,7 +137,55 @@ class NonFiniteError(RuntimeError):
 
 
 class Interrupted(RuntimeError):
-    """SIGINT or SIGTERM: a checkpoint was written at the next safe point (exit code 130)."""
+    """SIGINT or SIGTERM: a checkpoint was written at the next safe point, or (before the first chunk)
+    there was nothing to save (exit code 130)."""
+
+
+class DiskFull(RuntimeError):
+    """A write mid-run failed for lack of space (ENOSPC, or a quota): the run stopped, keeping its last
+    good checkpoint and every whole metrics row (exit code 4)."""
+
+
+_NO_SPACE = (_errno.ENOSPC, _errno.EDQUOT)
+
+
+def _free(folder: Path) -> int | None:
+    import shutil
+
+    try:
+        return shutil.disk_usage(folder).free
+    except OSError:
+        return None
+
+
+def _disk_full(what: str, folder: Path, need: int | None, out: Path, ckdir: Path, rows: int) -> DiskFull:
+    """The one-line DiskFull of a failed write of ``what`` (``need`` bytes, if known) into ``folder``."""
+    from ucgr import checkpoint as ckpt
+
+    free = _free(folder)
+    needs = f"needs {need:,} bytes ({_human(need)})" if need is not None else "needs more space"
+    has = f", {free:,} bytes free" if free is not None else ""
+    last = ckpt.latest(ckdir)
+    kept = (f"kept the last good checkpoint {last.name} and {rows} evaluation(s) of metrics rows; free space, then "
+            f"resume with: ucgr train --resume {out}") if last else (
+            f"kept {rows} evaluation(s) of metrics rows, no checkpoint was written yet; free space, then start the "
+            f"run again after removing {out}")
+    return DiskFull(f"disk full: writing {what} {needs} in {folder}{has}; {kept}")
+
+
+@contextlib.contextmanager
+def _no_space(what: str, folder: Path, need: int | None, out: Path, ckdir: Path, rows):
+    """Turn a write's ENOSPC/EDQUOT into DiskFull (``rows``: a callable, evaluations with metrics rows)."""
+    from ucgr import checkpoint as ckpt
+
+    try:
+        yield
+    except OSError as e:
+        if e.errno not in _NO_SPACE:
+            raise
+        if isinstance(e, ckpt.WriteError):
+            folder, need = e.folder, e.need
+        raise _disk_full(what, folder, need, out, ckdir, rows()) from None
 
 
 # Test hook: poison the critic's parameters with NaN before the chunk of this evaluation (1-based).
@@ -123,15 +208,20 @@ def _gib(n: int) -> str:
     return f"{n / 2 ** 30:.2f} GiB" if n >= 2 ** 27 else f"{n / 2 ** 20:.1f} MiB"
 
 
+def _human(n: int) -> str:
+    return f"{n / 2 ** 10:.1f} KiB" if n < 2 ** 20 else _gib(n)
+
+
 def _check_disk(cfg: Config, need_one: int, out: Path) -> str:
     """Refuse, before compiling, a run whose checkpoints cannot fit on the run folder's disk: up to
-    ``keep_checkpoints`` are kept, plus the one being written. Returns the line the run prints."""
+    ``keep_checkpoints`` are kept, plus the one being written (``need_one``: a checkpoint's size at
+    most, see ``checkpoint.size_bound``). Returns the line the run prints."""
     import shutil
 
     free = shutil.disk_usage(out).free
     need = need_one * (cfg.keep_checkpoints + 1)
-    line = (f"checkpoints: {_gib(need_one)} each, {cfg.keep_checkpoints} kept ({_gib(need)} with the one being "
-            f"written); {_gib(free)} free in {out}")
+    line = (f"checkpoints: up to {_gib(need_one)} each, {cfg.keep_checkpoints} kept ({_gib(need)} with the one "
+            f"being written); {_gib(free)} free in {out}")
     if free < need:
         raise ConfigError(f"not enough disk for the checkpoints: {line}; lower --keep-checkpoints or "
                           f"--buffer-size, or choose another --run-dir")
@@ -167,8 +257,20 @@ def run(cfg: Config, seeds: Sequence[int] | None = None, progress: bool = True,
         run_dir: str | os.PathLike | None = None, resume: bool = False) -> RunResult:
     """Train ``seeds`` (default: cfg.seed) of one configuration together, vmapped.
 
-    With ``resume``, continue the run in ``run_dir`` from its last checkpoint.
+    With ``resume``, continue the run in ``run_dir`` from its last checkpoint. SIGINT or SIGTERM
+    (from the start: compiling included) stops the run at the next chunk boundary, writes a checkpoint
+    there and raises Interrupted; a second one stops it at once (KeyboardInterrupt, no checkpoint). A
+    full disk raises DiskFull.
     """
+    from ucgr import checkpoint as ckpt
+
+    # The signals only set a flag, checked at safe points: an exception raised by a signal handler can
+    # land anywhere, even in a garbage-collection callback of JAX's, which swallows it.
+    with ckpt.StopOnSignal() as stop:
+        return _run(cfg, seeds, progress, run_dir, resume, stop)
+
+
+def _run(cfg, seeds, progress, run_dir, resume, stop) -> RunResult:
     import jax.numpy as jnp
     from tqdm.auto import tqdm
 
@@ -178,11 +280,22 @@ def run(cfg: Config, seeds: Sequence[int] | None = None, progress: bool = True,
     cfg = validate(cfg)
     seeds = list(seeds) if seeds is not None else [cfg.seed]
     out = writable_dir(run_dir or cfg.run_dir or default_run_dir(cfg), "run directory")
+    ckdir = out / "checkpoints"
+    writer = MetricsWriter(out)
+    if not resume and (writer.jsonl_path.exists() or ckpt.latest(ckdir)):
+        # A new run here would mix its rows with the earlier run's, and --resume could pick up the
+        # earlier run's checkpoint.
+        raise ConfigError(f"the run directory {out} holds an earlier run (metrics rows or checkpoints); continue it "
+                          f"with ucgr train --resume {out}, or choose another --run-dir")
     trainer = make_train(cfg)
     resolved = resolved_summary(trainer.cfg)
-    if not resume:
-        (out / "config.json").write_text(json.dumps({**cfg.to_dict(), "seeds": seeds, "resolved": resolved},
-                                                    indent=2) + "\n")
+    done_evals = lambda: len({r["eval"] for r in writer.read()})
+    changed = _changed_settings(out, cfg) if resume else None
+    if not resume or changed:
+        # On a resume with --allow-change, config.json says what the run goes on with (resumes.jsonl what changed).
+        with _no_space("config.json", out, None, out, ckdir, done_evals):
+            (out / "config.json").write_text(json.dumps({**cfg.to_dict(), "seeds": seeds, "resolved": resolved},
+                                                        indent=2) + "\n")
     place = _placement(cfg, trainer)
     keys = jax.vmap(jax.random.PRNGKey)(np.asarray(seeds, np.uint32))
     init = jax.jit(trainer.init_seeds)
@@ -197,24 +310,34 @@ def run(cfg: Config, seeds: Sequence[int] | None = None, progress: bool = True,
     like = jax.eval_shape(init, keys)   # shapes only: nothing is compiled or allocated
     state_bytes = _state_bytes(like)
     _check_memory(cfg, state_bytes, len(seeds))
-    disk_line = _check_disk(cfg, state_bytes, out)
+    # The buffer holds at most the run's own transitions: a short run's checkpoints stay small.
+    filled = (cfg.prefill_rounds + trainer.total_rounds) * cfg.unroll_length
+    disk_line = _check_disk(cfg, ckpt.size_bound(like, filled), out)
     n_chunks, per_chunk = _chunking(trainer.rounds_per_eval)
     steps_per_chunk = per_chunk * cfg.steps_per_round * len(seeds)
-    ckdir = out / "checkpoints"
 
-    writer = MetricsWriter(out)
     result = RunResult(run_dir=out)
     e0, q0 = 0, 0
     if resume:
         carry, e0, q0, found = ckpt.load_latest(ckdir, like)
+        ckpt.remove_partial(ckdir)
         carry = place(carry)
-        result.rows = writer.truncate(e0)
+        with _no_space("the metrics files", out, None, out, ckdir, done_evals):
+            result.rows = writer.truncate(e0)
+            with open(out / "resumes.jsonl", "a") as f:
+                f.write(json.dumps({"checkpoint": found.name, "eval": e0, "chunk": q0, "changed": changed or {},
+                                    "time": _dt.datetime.now().isoformat(timespec="seconds")}) + "\n")
     t_start = time.perf_counter()
     done_steps = (cfg.prefill_rounds + (e0 * n_chunks + q0) * per_chunk) * cfg.steps_per_round * len(seeds)
     bar = tqdm(total=trainer.total_steps * len(seeds), unit="step", unit_scale=True, dynamic_ncols=True,
                disable=not progress, desc=f"{cfg.env} {cfg.method}", initial=0)
     if not resume:
         carry = jax.block_until_ready(place(init(keys)))
+    if stop.requested:   # before the first chunk: nothing trained since the start or the checkpoint
+        bar.close()
+        raise Interrupted(f"interrupted before training resumed; {found.name} is unchanged. Resume with: ucgr "
+                          f"train --resume {out}" if resume else
+                          "interrupted before training started: nothing to save; run the same command again")
     bar.update(done_steps)
     bar.write(f"{cfg.env} {cfg.method}: {ratio_text(trainer.cfg)}")
     bar.write(disk_line)
@@ -222,64 +345,86 @@ def run(cfg: Config, seeds: Sequence[int] | None = None, progress: bool = True,
         bar.write(f"resumed from {found.name}: evaluation {e0}, chunk {q0}")
     poison = int(os.environ.get(_POISON_ENV, "0"))
     first_update, train_time, trained_steps, sps = None, 0.0, 0, float("nan")
-    with ckpt.StopOnSignal() as stop:
-        for e in range(e0, cfg.num_evals):
-            for q in range(q0 if e == e0 else 0, n_chunks):
-                if poison == e + 1 and q == 0:
-                    carry = carry._replace(learner=carry.learner._replace(
-                        critic=jax.tree.map(lambda x: x * jnp.nan, carry.learner.critic)))
-                t0 = time.perf_counter()
-                carry = jax.block_until_ready(chunk(carry, e * trainer.rounds_per_eval + q * per_chunk, per_chunk))
-                dt = time.perf_counter() - t0
-                if first_update is None:
-                    first_update = result.compile_time = time.perf_counter() - t_start
-                else:
-                    train_time += dt
-                    trained_steps += steps_per_chunk
-                bad = [k for k, ok in jax.device_get(finite(carry)).items() if not np.all(ok)]
-                if bad:
-                    step = int(np.asarray(carry.env_steps)[0])
-                    last = ckpt.latest(ckdir)
-                    kept = f"last good checkpoint kept: {last}" if last else "no checkpoint was written yet"
-                    bar.close()
-                    raise NonFiniteError(f"non-finite {', '.join(bad)} during evaluation interval {e + 1} "
-                                         f"(by env step {step:,}); {kept}")
-                bar.update(steps_per_chunk)
-                if stop.requested:
-                    bar.close()
+    for e in range(e0, cfg.num_evals):
+        for q in range(q0 if e == e0 else 0, n_chunks):
+            if poison == e + 1 and q == 0:
+                carry = carry._replace(learner=carry.learner._replace(
+                    critic=jax.tree.map(lambda x: x * jnp.nan, carry.learner.critic)))
+            t0 = time.perf_counter()
+            carry = jax.block_until_ready(chunk(carry, e * trainer.rounds_per_eval + q * per_chunk, per_chunk))
+            dt = time.perf_counter() - t0
+            if first_update is None:
+                first_update = result.compile_time = time.perf_counter() - t_start
+            else:
+                train_time += dt
+                trained_steps += steps_per_chunk
+            bad = [k for k, ok in jax.device_get(finite(carry)).items() if not np.all(ok)]
+            if bad:
+                step = int(np.asarray(carry.env_steps)[0])
+                last = ckpt.latest(ckdir)
+                kept = f"last good checkpoint kept: {last}" if last else "no checkpoint was written yet"
+                bar.close()
+                raise NonFiniteError(f"non-finite {', '.join(bad)} during evaluation interval {e + 1} "
+                                     f"(by env step {step:,}); {kept}")
+            bar.update(steps_per_chunk)
+            if stop.at_once:   # a second signal whose KeyboardInterrupt was lost (raised in a callback)
+                bar.close()
+                raise KeyboardInterrupt
+            if stop.requested:
+                bar.close()
+                with _no_space("the checkpoint at the stop", ckdir, None, out, ckdir, done_evals):
                     path = ckpt.save(ckdir, carry, e, q + 1, cfg.keep_checkpoints)
-                    raise Interrupted(f"interrupted; checkpoint {path.name} written. Resume with: "
-                                      f"ucgr train --resume {out}")
-            carry, metrics, picture = evaluate(carry)
-            metrics = jax.device_get(metrics)
-            picture = jax.device_get(picture)
-            wall = time.perf_counter() - t_start
-            steps = int(metrics["env_steps"][0])
-            if trained_steps:
-                sps = trained_steps / train_time
-            rows = []
-            for i, s in enumerate(seeds):
-                row = {"seed": s, "eval": e + 1, "env_steps": steps, "wall_time": round(wall, 3),
-                       "steps_per_sec": round(sps, 1)}
-                row.update({k: float(v[i]) for k, v in metrics.items() if k != "env_steps"})
-                rows.append(row)
+                raise Interrupted(f"interrupted; checkpoint {path.name} written. Resume with: "
+                                  f"ucgr train --resume {out}")
+        carry, metrics, picture = evaluate(carry)
+        metrics = jax.device_get(metrics)
+        picture = jax.device_get(picture)
+        wall = time.perf_counter() - t_start
+        steps = int(metrics["env_steps"][0])
+        if trained_steps:
+            sps = trained_steps / train_time
+        rows = []
+        for i, s in enumerate(seeds):
+            row = {"seed": s, "eval": e + 1, "env_steps": steps, "wall_time": round(wall, 3),
+                   "steps_per_sec": round(sps, 1)}
+            row.update({k: float(v[i]) for k, v in metrics.items() if k != "env_steps"})
+            rows.append(row)
+        need = sum(len(t.encode()) for _, t in writer.texts(rows))
+        with _no_space(f"the metrics rows of evaluation {e + 1}", out, need, out, ckdir, done_evals):
             writer.write(rows)
-            result.rows.extend(rows)
+        result.rows.extend(rows)
+        with _no_space(f"the curriculum frame of evaluation {e + 1}", out / "curriculum", None, out, ckdir,
+                       done_evals):
             _save_picture(trainer, out, e + 1, jax.tree.map(lambda x: x[0], picture))
-            if (e + 1) % cfg.checkpoint_every == 0 or e + 1 == cfg.num_evals:
+        if (e + 1) % cfg.checkpoint_every == 0 or e + 1 == cfg.num_evals:
+            with _no_space(f"checkpoint {ckpt._name(e + 1, 0)}", ckdir, None, out, ckdir, done_evals):
                 ckpt.save(ckdir, carry, e + 1, 0, cfg.keep_checkpoints)
-            bar.set_postfix({"sps": f"{sps:,.0f}", "easy": f"{np.mean(metrics['easy/success']):.2f}",
-                             "hard": f"{np.mean(metrics['hard/success']):.2f}"}, refresh=True)
+        bar.set_postfix({"sps": f"{sps:,.0f}", "easy": f"{np.mean(metrics['easy/success']):.2f}",
+                         "hard": f"{np.mean(metrics['hard/success']):.2f}"}, refresh=True)
     bar.close()
     result.wall_time = time.perf_counter() - t_start
     result.env_steps = int(np.asarray(carry.env_steps)[0])
-    _save_params(out / "params.msgpack", carry.learner)
+    with _no_space("params.msgpack", out, None, out, ckdir, done_evals):
+        _save_params(out / "params.msgpack", carry.learner)
     summary = {"wall_time": result.wall_time, "time_to_first_update": result.compile_time,
                "env_steps": result.env_steps, "steps_per_sec": sps, "seeds": seeds,
                "env_steps_per_update": resolved["env_steps_per_update"],
                "final": {k: v for k, v in result.rows[-1].items() if "/" in k}}
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    with _no_space("summary.json", out, None, out, ckdir, done_evals):
+        (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     return result
+
+
+def _changed_settings(out: Path, cfg: Config) -> dict:
+    """Settings of ``cfg`` that differ from the run's saved config.json: {name: [saved, now]}."""
+    from ucgr.config import read_run, with_defaults
+
+    got = read_run(out)
+    if got is None:
+        return {}
+    saved = with_defaults(got[0])
+    now = json.loads(json.dumps(cfg.to_dict()))   # as config.json holds it (lists, not tuples)
+    return {k: [saved.get(k), v] for k, v in now.items() if k != "run_dir" and saved.get(k) != v}
 
 
 def _placement(cfg: Config, trainer):
@@ -307,8 +452,11 @@ def _save_params(path: Path, learner_state):
     from flax import serialization
 
     tmp = path.with_suffix(".tmp")
-    tmp.write_bytes(serialization.to_bytes(jax.device_get(_params(learner_state))))
-    os.replace(tmp, path)
+    try:
+        tmp.write_bytes(serialization.to_bytes(jax.device_get(_params(learner_state))))
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
 
 
 def load_params(path: Path, learner_state):

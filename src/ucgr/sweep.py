@@ -7,8 +7,10 @@ compiled program), into ``OUT/<cell>/`` with the same files as ``ucgr train``.
 A cell is finished when its ``done.json`` exists: the sweep writes it after ``run`` has returned (and
 so after the run's ``summary.json``). Started again, a sweep skips finished cells and says so; a
 cell that was interrupted resumes from its last checkpoint; a failed cell is recorded (its
-``error.txt`` holds the traceback) and the others go on. ``OUT/sweep.json`` is the plan and
-``OUT/status.json`` the state of every cell.
+``error.txt`` holds the traceback) and the others go on. A cell whose run stopped on a full disk is
+``stopped`` (reason ``disk full``), not failed: the sweep stops there (runner.DiskFull, exit code 4)
+and resumes that cell when started again. ``OUT/sweep.json`` is the plan and ``OUT/status.json``
+the state of every cell.
 """
 
 from __future__ import annotations
@@ -211,6 +213,9 @@ def train_cell(cell_dict: dict, run_dir: str, resume: bool, progress: bool = Fal
             res = runner.run(cfg, seeds=cell_dict["seeds"], progress=progress, run_dir=d, resume=resume)
     except (KeyboardInterrupt, runner.Interrupted):
         raise
+    except runner.DiskFull as e:  # not the cell's fault: it resumes when the sweep is started again
+        return {"state": "stopped", "reason": "disk full", "error": " ".join(str(e).split()),
+                "wall_time": time.perf_counter() - t0}
     except Exception as e:  # NonFiniteError, a bug, out of memory...: recorded, the sweep goes on
         d.mkdir(parents=True, exist_ok=True)
         (d / "error.txt").write_text(traceback.format_exc())
@@ -244,10 +249,14 @@ def _environ(variables: dict):
 
 
 def _worker_init(fast: bool):
+    import signal
+
     os.environ.setdefault("PYTHONWARNINGS", "ignore")
+    # Ctrl-C reaches every process of the terminal's group: the sweep alone takes it, and stops its
+    # workers with one SIGTERM each (a second signal would make a worker stop without its checkpoint).
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:  # Linux: a worker dies with the sweep that started it
         import ctypes
-        import signal
 
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
     except (OSError, AttributeError):
@@ -328,6 +337,14 @@ def _run_sweep(cells, out, *, jobs, fast, progress, echo) -> dict:
             fm = info.get("final_mean", {})
             sets = " ".join(f"{s} {fm.get(f'{s}/success', float('nan')):.2f}" for s in c.eval_sets)
             echo(f"[{i}/{len(todo)}] done {c.name} in {info['wall_time']:.0f}s (success {sets})")
+        elif info["state"] == "stopped":
+            echo(f"[{i}/{len(todo)}] stopped: disk full {c.name}: {info['error']}")
+            # The other cells would need the same disk: the sweep stops here, and resumes this cell when
+            # it is started again.
+            from ucgr.runner import DiskFull
+
+            raise DiskFull(f"sweep stopped: disk full during cell {c.name} (its last good checkpoint and metrics "
+                           f"rows are kept); free space, then run the same ucgr sweep command again to resume it")
         else:
             echo(f"[{i}/{len(todo)}] FAILED {c.name}: {info['error']} (traceback in {out / c.name / 'error.txt'})")
 
@@ -377,11 +394,14 @@ def _run_sweep(cells, out, *, jobs, fast, progress, echo) -> dict:
                 for proc in procs:
                     with contextlib.suppress(OSError):
                         proc.terminate()
-                echo("interrupted: the running cells stop at their next safe point (checkpoint written); "
-                     "run the same command again to go on")
                 for f, c in futs.items():
                     if c.name not in outcome:
                         status.set(c.name, state="interrupted")
+                echo("stopping: the running cells stop at their next safe point and write a checkpoint there "
+                     "(Ctrl-C again: at once); run the same command again to go on")
+                # Wait for them: a worker dies with this process (PR_SET_PDEATHSIG), checkpoint or not.
+                for proc in procs:
+                    proc.join()
                 raise
     wall = time.perf_counter() - t_start
     failed = [n for n, v in outcome.items() if v["state"] == "failed"]
