@@ -181,3 +181,18 @@ def test_first_training_episodes_command_prefill_goals(tiny_cfg, method):
     assert hit.all()
     start = np.asarray(trainer.task.goal_of(trainer.task.reset(jax.random.PRNGKey(0)).obs))
     assert np.linalg.norm(goal - start, axis=-1).mean() > 0.1
+
+
+def test_the_driver_matches_the_pure_train_function(tiny_cfg, tmp_path):
+    """The command-line driver (prefill through the training program, learning traced) and the
+    pure ``train(key)`` give the same rows: same draws, same updates."""
+    from ucgr.runner import run
+
+    cfg = tiny_cfg.replace(method="mega")
+    res = run(cfg, progress=False, run_dir=tmp_path / "run")
+    trainer = make_train(cfg)
+    _, metrics = jax.jit(trainer.train_seeds)(jnp.stack([jax.random.PRNGKey(cfg.seed)]))
+    for e, row in enumerate(res.rows):
+        assert row["env_steps"] == int(metrics["env_steps"][0, e])
+        for k in ("train/critic_loss", "train/actor_loss", "easy/success", "curriculum/distinct_goals"):
+            np.testing.assert_allclose(row[k], float(metrics[k][0, e]), rtol=1e-4, atol=1e-6, err_msg=k)

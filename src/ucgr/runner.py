@@ -298,16 +298,24 @@ def _run(cfg, seeds, progress, run_dir, resume, stop) -> RunResult:
                                                         indent=2) + "\n")
     place = _placement(cfg, trainer)
     keys = jax.vmap(jax.random.PRNGKey)(np.asarray(seeds, np.uint32))
-    init = jax.jit(trainer.init_seeds)
+    fresh = jax.jit(jax.vmap(trainer.fresh))
     # The carry is donated: without that, the old and new training state (mostly the replay buffer)
     # are alive together, twice the memory; a 19x19 FourRooms run with 3 seeds and a 1M buffer was
-    # killed for it on a 24 GiB machine.
-    chunk = jax.jit(jax.vmap(trainer.run_rounds, in_axes=(0, None, None)), static_argnums=2, donate_argnums=0)
+    # killed for it on a 24 GiB machine. The round count and ``learning`` are traced, so the random
+    # prefill runs through this same program: the environment step is compiled once before the first
+    # update, not twice (antmaze-u: about half the time to the first update).
+    chunk = jax.jit(jax.vmap(trainer.run_rounds, in_axes=(0, None, None, None)), donate_argnums=0)
+    after_prefill = jax.jit(jax.vmap(trainer.after_prefill), donate_argnums=0)
+
+    def init(keys):
+        carry = chunk(place(fresh(keys)), 0, cfg.prefill_rounds, False)
+        return after_prefill(carry)
+
     evaluate = jax.jit(jax.vmap(trainer.evaluate), donate_argnums=0)
     finite = jax.jit(lambda c: {"parameters": jnp.all(jnp.array([jnp.all(jnp.isfinite(x)) for x in
                                                                  jax.tree.leaves((c.learner.critic, c.learner.actor, c.learner.log_alpha))])),
                                 **{k: jnp.all(jnp.isfinite(v)) for k, v in c.stats.items()}})
-    like = jax.eval_shape(init, keys)   # shapes only: nothing is compiled or allocated
+    like = jax.eval_shape(fresh, keys)   # shapes only: nothing is compiled or allocated
     state_bytes = _state_bytes(like)
     _check_memory(cfg, state_bytes, len(seeds))
     # The buffer holds at most the run's own transitions: a short run's checkpoints stay small.
@@ -332,7 +340,7 @@ def _run(cfg, seeds, progress, run_dir, resume, stop) -> RunResult:
     bar = tqdm(total=trainer.total_steps * len(seeds), unit="step", unit_scale=True, dynamic_ncols=True,
                disable=not progress, desc=f"{cfg.env} {cfg.method}", initial=0)
     if not resume:
-        carry = jax.block_until_ready(place(init(keys)))
+        carry = jax.block_until_ready(init(keys))
     if stop.requested:   # before the first chunk: nothing trained since the start or the checkpoint
         bar.close()
         raise Interrupted(f"interrupted before training resumed; {found.name} is unchanged. Resume with: ucgr "
@@ -351,7 +359,7 @@ def _run(cfg, seeds, progress, run_dir, resume, stop) -> RunResult:
                 carry = carry._replace(learner=carry.learner._replace(
                     critic=jax.tree.map(lambda x: x * jnp.nan, carry.learner.critic)))
             t0 = time.perf_counter()
-            carry = jax.block_until_ready(chunk(carry, e * trainer.rounds_per_eval + q * per_chunk, per_chunk))
+            carry = jax.block_until_ready(chunk(carry, e * trainer.rounds_per_eval + q * per_chunk, per_chunk, True))
             dt = time.perf_counter() - t0
             if first_update is None:
                 first_update = result.compile_time = time.perf_counter() - t_start
