@@ -15,9 +15,9 @@ import jax
 import numpy as np
 
 from ucgr import checkpoint as ckpt
-from ucgr.config import read_run, saved_config
+from ucgr.rundir import read_run, saved_config
 from ucgr.envs import from_config
-from ucgr.train import make_train
+from ucgr.loop import make_train
 
 
 def carried_shares(run_dir: Path):

@@ -14,9 +14,9 @@ from pathlib import Path
 
 import jax
 import numpy as np
-from ucgr.config import read_run, saved_config
+from ucgr.rundir import read_run, saved_config
 from ucgr.runner import load_params
-from ucgr.train import make_train
+from ucgr.loop import make_train
 
 
 def evaluate_params(run_dir: Path, policy: str) -> dict:

@@ -75,9 +75,9 @@ def test_bad_input_is_one_line_exit_2(capsys, no_training, argv, needle):
     (["sweep", "--env", "pointmaze-u", "--method", "crl", "--out", "/proc/forbidden"], "cannot write the sweep folder"),
 ], ids=["train", "sweep"])
 def test_an_unwritable_output_folder_is_one_line_exit_2_before_compiling(capsys, monkeypatch, argv, needle):
-    import ucgr.train
+    import ucgr.loop
 
-    monkeypatch.setattr(ucgr.train, "make_train", lambda *a, **k: (_ for _ in ()).throw(AssertionError("compiled")))
+    monkeypatch.setattr(ucgr.loop, "make_train", lambda *a, **k: (_ for _ in ()).throw(AssertionError("compiled")))
     code, err = _run(capsys, argv)
     assert code == 2 and len(err.strip().splitlines()) == 1 and needle in err, err
 

@@ -301,7 +301,7 @@ def test_trainer_evaluates_the_critic_policy(tasks, monkeypatch):
     prefer "forward", the evaluation walks east from the 5x5 start to the wall, two cells from the
     goal; the untrained actor's greedy evaluation of the same carry stays at the start, four cells
     away."""
-    from ucgr.train import make_train
+    from ucgr.loop import make_train
 
     cfg = Config(env="navix-empty-5x5", method="crl", num_envs=4, unroll_length=8,
                  updates_per_round=2, batch_size=16, hidden=16, repr_dim=8, prefill_steps=64,

@@ -19,7 +19,7 @@ SCRIPT = textwrap.dedent("""
     import jax
     from ucgr.config import Config
     from ucgr.runner import run, _placement
-    from ucgr.train import make_train
+    from ucgr.loop import make_train
     base = Config(env="pointmaze-u", method="ucgr", num_envs=16, unroll_length=8, updates_per_round=2,
                   batch_size=32, hidden=32, layers=2, repr_dim=16, prefill_steps=256, buffer_size=4096,
                   num_evals=2, eval_episodes=8, steps=256 + 2 * 2 * 128, ucgr_subset=4)
@@ -47,6 +47,8 @@ def test_two_devices_match_one_device(tmp_path):
     for a, b in zip(one, two):
         for k in a:
             if k in ("wall_time", "steps_per_sec"):
+                continue
+            if np.isnan(a[k]) and np.isnan(b[k]):   # undefined in both (a rank correlation of constant scores)
                 continue
             assert abs(a[k] - b[k]) <= TOLERANCE * (1 + abs(a[k])), (k, a[k], b[k])
 

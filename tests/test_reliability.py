@@ -363,12 +363,39 @@ def test_disk_full_at_a_metrics_row_keeps_only_whole_rows(reference, tmp_path, m
 # ------------------------------------------------------------------------------------------------
 # bad values, changed settings, config files
 
-def test_non_finite_stops_with_exit_3_and_keeps_last_checkpoint(tmp_path):
+def _poison_critic_at(monkeypatch, evaluation: int):
+    """Every trainer made from now on turns the critic's parameters into NaN at the start of the first
+    chunk of evaluation interval ``evaluation`` (1-based), inside the compiled program."""
+    import importlib
+
+    import jax
+    import jax.numpy as jnp
+
+    train = importlib.import_module("ucgr.loop")
+    real_make = train.make_train
+
+    def make_train(cfg):
+        tr = real_make(cfg)
+        real_rounds = tr.run_rounds
+
+        def run_rounds(c, first_round, n, learning=True):
+            bad = jnp.logical_and(jnp.asarray(first_round) == (evaluation - 1) * tr.rounds_per_eval,
+                                  jnp.asarray(learning))
+            critic = jax.tree.map(lambda x: jnp.where(bad, x * jnp.nan, x), c.learner.critic)
+            return real_rounds(c._replace(learner=c.learner._replace(critic=critic)), first_round, n, learning)
+
+        tr.run_rounds = run_rounds
+        return tr
+
+    monkeypatch.setattr(train, "make_train", make_train)
+
+
+def test_non_finite_stops_with_exit_3_and_keeps_last_checkpoint(tmp_path, monkeypatch, capsys):
     d = tmp_path / "run"
     args = TINY + ["--steps", str(256 + 6 * 128 * 2), "--num-evals", "6", "--run-dir", str(d)]
-    r = _ucgr(args, env={**os.environ, "UCGR_TEST_POISON_EVAL": "4"}, timeout=300)
-    assert r.returncode == 3, r.stderr
-    err = r.stderr.strip()
+    _poison_critic_at(monkeypatch, 4)
+    assert _exit_code(*args) == 3
+    err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "non-finite" in err and "interval 4" in err, err
     assert "ckpt_00003_000" in err
     names = sorted(p.name for p in (d / "checkpoints").glob("*.npz"))

@@ -7,7 +7,7 @@ import pytest
 
 from ucgr import envs
 from ucgr.evaluate import episode_metrics, rollout
-from ucgr.train import make_train
+from ucgr.loop import make_train
 
 
 def _leaves(tree):
@@ -168,7 +168,7 @@ def test_a_run_whose_checkpoints_cannot_fit_on_disk_is_refused_before_compiling(
 def test_first_training_episodes_command_prefill_goals(tiny_cfg, method):
     """After the prefill, ucgr and mega command achieved goals of the prefill, crl its desired
     goals; none commands the start state the envs began with."""
-    from ucgr.train import make_train
+    from ucgr.loop import make_train
 
     trainer = make_train(tiny_cfg.replace(method=method))
     c = jax.jit(trainer.init)(jax.random.PRNGKey(0))
@@ -196,3 +196,12 @@ def test_the_driver_matches_the_pure_train_function(tiny_cfg, tmp_path):
         assert row["env_steps"] == int(metrics["env_steps"][0, e])
         for k in ("train/critic_loss", "train/actor_loss", "easy/success", "curriculum/distinct_goals"):
             np.testing.assert_allclose(row[k], float(metrics[k][0, e]), rtol=1e-4, atol=1e-6, err_msg=k)
+
+
+def test_the_python_api_train_stays_a_function_after_the_loop_is_imported():
+    """``ucgr.train(cfg)`` is the README's API; no submodule of that name may shadow it."""
+    import ucgr
+    import ucgr.loop  # noqa: F401
+    import ucgr.runner  # noqa: F401
+
+    assert callable(ucgr.train) and ucgr.train.__module__ == "ucgr"

@@ -26,7 +26,7 @@ def train(config: "Config | dict | None" = None, **overrides):
 
 
 def make_train(config: "Config"):
-    from ucgr.train import make_train as _make_train
+    from ucgr.loop import make_train as _make_train
 
     return _make_train(config)
 

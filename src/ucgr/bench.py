@@ -47,7 +47,7 @@ class _Case:
 
 
 def _cases(cfg: Config, rounds: int, seeds: Sequence[int], parts: bool):
-    from ucgr.train import make_train
+    from ucgr.loop import make_train
 
     tr = make_train(cfg)
     cfg = tr.cfg   # with the action space's defaults filled in

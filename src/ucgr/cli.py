@@ -1,4 +1,5 @@
 """The ``ucgr`` command line. One flag per Config field, generated from the dataclass.
+Over 350 lines on purpose: one short function per command, each next to its options.
 
 Every user error (unknown task, setting out of range, bad config file, ...) is a one-line message
 on stderr and exit code 2, raised before anything is compiled. Other exit codes: 1 some cells of a
@@ -15,7 +16,8 @@ from pathlib import Path
 
 import click
 
-from ucgr.config import Config, ConfigError, SETTINGS, closest, from_dict, read_run, saved_config, validate
+from ucgr.config import Config, ConfigError, SETTINGS, closest, from_dict, validate
+from ucgr.rundir import read_run, saved_config
 
 
 def _flag_type(f):
@@ -207,37 +209,27 @@ def bench(ctx, config_file, methods, seed_counts, rounds, reps, out, parts, **kw
 @cli.command()
 def envs():
     """List every task with its goal spaces and evaluation sets."""
-    from ucgr.envs import TASKS, make
+    from ucgr import tasks
 
-    for name, (desc, spaces) in TASKS.items():
-        if name.endswith("-custom"):
-            click.echo(f"{name:24s} goals: {', '.join(spaces):15s} {desc}")
-        elif name.startswith("navix-"):
-            # Building a Navix task compiles its layout: list it from its spec instead.
-            from ucgr.envs import navix as navix_tasks
-
-            click.echo(f"{name:24s} goals: {', '.join(spaces):15s} eval: easy = hard (the same 1 goal: a state "
-                       f"that solves the task); episode {navix_tasks.default_episode_length(name)} steps; {desc}")
-        elif name.startswith("antmaze-"):
-            # Building an ant task loads Brax: list it from its layout instead.
-            from ucgr.envs.ant_maze import EPISODE_LENGTH
-            from ucgr.envs.layouts import BUILTIN
-
-            lay = BUILTIN[name.split("-", 1)[1]]
-            click.echo(f"{name:24s} goals: {', '.join(spaces):15s} eval: easy ({len(lay.easy)} goals), hard "
-                       f"({len(lay.hard)} goals); episode {EPISODE_LENGTH} steps; {desc}")
+    # Listed from the task registry's specs: nothing is built (an ant would load Brax, a Navix task
+    # compile its layout).
+    for spec in tasks.specs(listed_only=True):
+        head = f"{spec.name:24s} goals: {', '.join(spec.goal_spaces):15s}"
+        sets, n = spec.eval_text(), spec.default_episode_length()
+        if sets is None or n is None:
+            click.echo(f"{head} {spec.description}")
         else:
-            t = make(name, spaces[0])
-            sets = ", ".join(f"{k} ({len(v)} goals)" for k, v in t.eval_goals.items())
-            click.echo(f"{name:24s} goals: {', '.join(spaces):15s} eval: {sets}; "
-                       f"episode {t.episode_length} steps; {desc}")
-    click.echo("other Navix sizes: " + ", ".join(n for n in __import__("ucgr.envs.navix", fromlist=["names"]).names()
-                                                 if n not in TASKS))
+            click.echo(f"{head} eval: {sets}; episode {n} steps; {spec.description}")
+    others = [s.name for s in tasks.specs() if not s.listed]
+    if others:
+        fams = sorted({s.family for s in tasks.specs() if not s.listed})
+        label = "other Navix sizes" if fams == ["navix"] else "other tasks"
+        click.echo(f"{label}: " + ", ".join(others))
     from ucgr.config import Config, ratio_text, resolve
 
     click.echo("default update ratio per family (--updates-per-round; the paper: 1 update per 16 env steps):")
-    for fam, discrete in (("pointmaze", False), ("antmaze", False), ("navix", True)):
-        click.echo(f"  {fam:10s} {ratio_text(resolve(Config(env=fam + '-u'), discrete))}")
+    for fam, spec in tasks.families().items():
+        click.echo(f"  {fam:10s} {ratio_text(resolve(Config(env=spec.name), spec.discrete))}")
 
 
 @cli.command()
@@ -246,7 +238,7 @@ def envs():
 @click.option("--out", type=click.Path(dir_okay=False), default=None, help="GIF path (default RUN_DIR/curriculum.gif)")
 def curriculum(run_dir, fps, out):
     """Assemble a run's curriculum frames into one animated GIF."""
-    from ucgr.plots import curriculum_gif
+    from ucgr.frames import curriculum_gif
 
     try:
         path = curriculum_gif(Path(run_dir), out, fps)

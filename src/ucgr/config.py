@@ -8,23 +8,19 @@ JAX compilation happens, so bad input costs the user nothing.
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import json
 from dataclasses import dataclass, field, fields
 from typing import Any, Optional
 
+from ucgr import tasks as _tasks
+from ucgr.errors import ConfigError, closest  # noqa: F401  (their home is ucgr.errors; here for old imports)
+from ucgr.tasks import ANT_PIPELINES, GOAL_SPACES, NAVIX_OBS  # noqa: F401  (the task registry's choices)
+
 METHODS = ("ucgr", "crl", "mega")
-GOAL_SPACES = ("substate", "full")
 ENERGIES = ("l2", "dot")
 EVAL_SETS = ("easy", "hard")
 UCGR_CANDIDATES = ("batch", "buffer")
-NAVIX_OBS = ("onehot", "onehot+player", "compact", "scaled")
 SA_ENCODERS = ("concat", "heads")
-ANT_PIPELINES = ("mjx", "generalized", "positional", "spring")
-
-
-class ConfigError(ValueError):
-    """Bad user input: reported as one line, exit code 2."""
 
 
 def _s(default, help, *, lo=None, hi=None, lo_open=False, choices=None, cli=True):
@@ -133,10 +129,11 @@ class Config:
 
 SETTINGS = {f.name: f for f in fields(Config)}
 
-
-def closest(name: str, options) -> str:
-    match = difflib.get_close_matches(name, list(options), n=1, cutoff=0.5)
-    return f" (did you mean '{match[0]}'?)" if match else ""
+# Cross-checks against the task registry (ucgr.tasks), which these choices come from.
+if _tasks.find(SETTINGS["env"].default) is None:
+    raise ImportError(f"the default task {SETTINGS['env'].default!r} is not in the task registry")
+if SETTINGS["goal"].default not in GOAL_SPACES or SETTINGS["pipeline"].default not in ANT_PIPELINES:
+    raise ImportError("the default goal space or ant pipeline is not one of the task registry's")
 
 
 # Settings whose default (None) depends on the task's action space: (continuous, discrete).
@@ -156,17 +153,25 @@ ACTION_SPACE_DEFAULTS = {
     "eval_policy": ("greedy", "sample"),
 }
 
-# Settings whose default (None) depends on the task family (the part of the task name before "-").
+# Settings whose default (None) depends on the task family: each task's spec holds it (ucgr.tasks).
 # The update ratio is chosen per family by measured time to success on the CPU (README).
 FAMILY_DEFAULTS = {
-    "updates_per_round": {"pointmaze": 16, "antmaze": 256, "navix": 256},
+    "updates_per_round": {fam: spec.updates_per_round for fam, spec in _tasks.families().items()},
 }
 # JaxGCRL's CRL, the paper's backbone: about one update of batch 256 per 16 environment steps.
 PAPER_STEPS_PER_UPDATE = 16
 
 
 def family(env: str) -> str:
-    return env.partition("-")[0]
+    """The task's family (its spec's; the part of the name before '-' for a name the registry lacks)."""
+    return _tasks.family(env)
+
+
+def _family_default(name: str, env: str):
+    spec = _tasks.find(env)
+    if spec is not None:
+        return getattr(spec, name)
+    return FAMILY_DEFAULTS[name][family(env)]
 
 
 def for_actions(cfg: "Config", name: str, discrete: bool):
@@ -183,7 +188,7 @@ def resolve(cfg: "Config", discrete: bool) -> "Config":
     kw = {name: for_actions(cfg, name, discrete) for name in ACTION_SPACE_DEFAULTS}
     for name, by_family in FAMILY_DEFAULTS.items():
         if getattr(cfg, name) is None:
-            kw[name] = by_family[family(cfg.env)]
+            kw[name] = _family_default(name, cfg.env)
     return cfg.replace(**kw)
 
 
@@ -201,42 +206,17 @@ def ratio_text(cfg: "Config") -> str:
             f"1 update per {cfg.steps_per_round / cfg.updates_per_round:g} env steps")
 
 
-# Settings whose default for discrete (Navix) tasks changed what a run does when they were added:
-# a saved Navix run that predates one of them ran with this value, not with today's default.
-PREDATED_DISCRETE = {"sa_encoder": "concat", "actor_random_goals": 0.0}
+# Old-run compatibility (read_run, saved_config, with_defaults, ...) lives with the run folder's other
+# readers in ucgr.rundir; the names stay importable from here.
+_RUNDIR_NAMES = ("read_run", "saved_config", "with_defaults", "PREDATED_DISCRETE", "RETIRED")
 
 
-def with_defaults(saved: dict) -> dict:
-    """A run's saved settings with the ones it predates (added to ucgr later) at the value it ran
-    with: their defaults, except ``PREDATED_DISCRETE`` for Navix runs."""
-    out = {**Config().to_dict(), **saved}
-    if str(saved.get("env", "")).startswith("navix"):
-        out.update({k: v for k, v in PREDATED_DISCRETE.items() if k not in saved})
-    return out
+def __getattr__(name):
+    if name in _RUNDIR_NAMES:
+        from ucgr import rundir
 
-
-# Settings that older runs saved and ucgr no longer has (MEGA's shared pool).
-RETIRED = ("mega_pool",)
-
-
-def saved_config(saved: dict) -> Config:
-    """The Config of a run directory's ``config.json`` contents (its ``seeds`` and retired entries
-    left out)."""
-    return from_dict({k: v for k, v in with_defaults(saved).items() if k != "seeds" and k not in RETIRED})
-
-
-def read_run(run_dir) -> tuple[dict, list] | None:
-    """A run directory's saved settings (``config.json`` without its ``seeds`` entry) and its seeds;
-    None where there is no ``config.json``."""
-    from pathlib import Path
-
-    p = Path(run_dir) / "config.json"
-    if not p.is_file():
-        return None
-    saved = json.loads(p.read_text())
-    saved.pop("resolved", None)   # written for the reader (resolved_summary), not a setting
-    seeds = saved.pop("seeds", [saved.get("seed", 0)])
-    return saved, seeds
+        return getattr(rundir, name)
+    raise AttributeError(f"module 'ucgr.config' has no attribute {name!r}")
 
 
 def from_dict(d: dict) -> Config:
@@ -321,9 +301,7 @@ def validate(cfg: Config) -> Config:
     if cfg.mega_q_cutoff is not None and int(cfg.mega_q_cutoff * cfg.mega_candidates) >= cfg.mega_candidates:
         raise ConfigError(f"mega_q_cutoff ({cfg.mega_q_cutoff}) would drop all {cfg.mega_candidates} candidates")
     # The task itself (name, goal space, maze file) is checked by the registry, also without compiling.
-    from ucgr.envs import check_task
-
-    check_task(cfg)
+    _tasks.check(cfg.env, cfg.goal, cfg.maze, cfg.sa_encoder, cfg.eval_policy)
     return cfg
 
 

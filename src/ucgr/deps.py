@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from importlib import metadata
 
-from ucgr.config import ConfigError
+from ucgr.errors import ConfigError
 
 # The packages whose releases have broken a task family (mujoco 4.1 broke Brax 0.14's model builder).
 FAMILY_PACKAGES = {

@@ -1,4 +1,8 @@
-"""Pictures: curriculum frames (maze, achieved goals, commanded goals, strategy score) and curves."""
+"""After-the-fact pictures of finished runs: training curves and the paper's figures and tables.
+
+The live curriculum frames the runner draws are in :mod:`ucgr.frames` (their names stay importable
+from here); run folders are read through :mod:`ucgr.rundir`.
+"""
 
 from __future__ import annotations
 
@@ -7,111 +11,12 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.ticker  # noqa: E402
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-_SCORE_LABEL = {"ucgr": "MinLSE S(g) (low = chosen)", "mega": "KDE log-density (low = chosen)",
-                "crl": "-log density of the desired goals"}
-
-
-def _draw_walls(ax, layout, size):
-    walls = np.asarray(layout.walls, float)
-    h, w = walls.shape
-    # Cell (i, j) is centred at (i*size, j*size); x (= i) runs down, y (= j) runs right, as in the text grid.
-    ext = (-0.5 * size, (w - 0.5) * size, (h - 0.5) * size, -0.5 * size)
-    ax.imshow(np.ma.masked_where(walls == 0, walls), cmap="Greys", vmin=0, vmax=1.2, extent=ext,
-              interpolation="nearest", zorder=2)
-    return ext
-
-
-def curriculum_frame(trainer, picture: dict, path: Path, index: int):
-    """One PNG: the strategy's score heatmap, achieved goals, and goals commanded since the last eval."""
-    task, cfg = trainer.task, trainer.cfg
-    lay, size = task.layout, task.cell_size
-    frontier = _has_frontier(picture)
-    extra = 2.6 if frontier else 0.0
-    fig = plt.figure(figsize=(1.0 + 0.55 * lay.width + extra, 0.8 + 0.55 * lay.height), dpi=90)
-    if frontier:
-        grid = fig.add_gridspec(1, 2, width_ratios=[1.0 + 0.55 * lay.width, extra])
-        ax = fig.add_subplot(grid[0])
-        _frontier_panel(fig.add_subplot(grid[1]), picture, cfg.method)
-    else:
-        ax = fig.add_subplot()
-    ext = (-0.5 * size, (lay.width - 0.5) * size, (lay.height - 0.5) * size, -0.5 * size)
-    if "score" in picture:
-        s = np.asarray(picture["score"], float).reshape(lay.height * 6, lay.width * 6)
-        s = np.where(np.isfinite(s), s, np.nan)
-        im = ax.imshow(s, cmap="viridis_r", extent=ext, interpolation="bilinear", zorder=1)
-        fig.colorbar(im, ax=ax, fraction=0.04, pad=0.02).set_label(_SCORE_LABEL.get(cfg.method, "score"), fontsize=7)
-    _draw_walls(ax, lay, size)
-    xy = lambda g: np.asarray(task.goal_xy(np.asarray(g)))
-    ach = xy(picture["achieved"])
-    ax.scatter(ach[:, 1], ach[:, 0], s=2, c="white", alpha=0.35, lw=0, zorder=3, label="achieved")
-    n = int(picture["commanded_n"])
-    if n > 0:
-        cmd = xy(picture["commanded"][:n])
-        ax.scatter(cmd[:, 1], cmd[:, 0], s=10, c="red", marker="x", lw=0.8, zorder=4, label=f"commanded ({n})")
-    st = task.start_xy
-    ax.scatter([st[1]], [st[0]], s=60, c="orange", marker="*", zorder=5, label="start")
-    ax.set_xlim(ext[0], ext[1])
-    ax.set_ylim(ext[2], ext[3])
-    ax.set_xticks([])
-    ax.set_yticks([])
-    # The legend sits in a row above the maze, so the title is lifted clear of it; a grey legend
-    # background keeps the white "achieved" dots visible there.
-    diversity = (f": {int(picture['distinct'])} distinct goals, top {100 * float(picture['top_share']):.0f}%"
-                 if "distinct" in picture else "")
-    ax.set_title(f"{task.name} {cfg.method}, evaluation {index}{diversity}", fontsize=8, pad=20)
-    ax.legend(loc="lower left", fontsize=6, facecolor="0.6", framealpha=0.9, markerscale=1.5,
-              bbox_to_anchor=(0, 1.02, 1, 0.2), ncol=3, mode="expand")
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-
-
-def _has_frontier(picture) -> bool:
-    s = np.asarray(picture.get("cand_scores", []), float)
-    return s.size > 1 and np.isfinite(s).sum() > 1 and np.nanstd(np.where(np.isfinite(s), s, np.nan)) > 0
-
-
-def _frontier_panel(ax, picture, method):
-    """Does the score see the frontier? Each candidate's score against its cell's buffer visits."""
-    s = np.asarray(picture["cand_scores"], float)
-    v = np.asarray(picture["cand_visits"], float)
-    ok = np.isfinite(s)
-    ax.scatter(v[ok] + 1, s[ok], s=3, alpha=0.4, lw=0)
-    ax.set_xscale("log")
-    ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
-    ax.set_xlabel("buffer goals in the candidate's cell (+1)", fontsize=6)
-    ax.set_ylabel(_SCORE_LABEL.get(method, "score"), fontsize=6)
-    ax.tick_params(labelsize=6)
-    ok &= np.isfinite(v)
-    r = _spearman(s[ok], v[ok]) if ok.sum() > 2 else float("nan")
-    ax.set_title(f"candidates: rank corr. {r:+.2f}", fontsize=7)
-
-
-def _spearman(x, y) -> float:
-    from ucgr.evaluate import rank_correlation
-
-    return float(rank_correlation(np.asarray(x, np.float32), np.asarray(y, np.float32)))
-
-
-def curriculum_gif(run_dir: Path, out: Path | None = None, fps: float = 2.0) -> Path:
-    """Assemble a run's curriculum frames into one animated GIF."""
-    from PIL import Image
-
-    run_dir = Path(run_dir)
-    frames = sorted((run_dir / "curriculum").glob("eval_*.png"))
-    if not frames:
-        raise FileNotFoundError(f"no curriculum frames in {run_dir / 'curriculum'}")
-    images = [Image.open(f).convert("RGB") for f in frames]
-    w = max(i.width for i in images)
-    h = max(i.height for i in images)
-    images = [i if i.size == (w, h) else i.resize((w, h)) for i in images]
-    out = Path(out) if out else run_dir / "curriculum.gif"
-    images[0].save(out, save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0)
-    return out
+from ucgr import rundir  # noqa: E402
+from ucgr.frames import (_SCORE_LABEL, _draw_walls, _frontier_panel, _has_frontier, _spearman,  # noqa: E402,F401
+                         curriculum_frame, curriculum_gif)
 
 
 def training_curves(rows: list[dict], path: Path, title: str = ""):
@@ -150,33 +55,22 @@ _LINESTYLES = ("-", "--", ":", "-.")
 
 
 def _distance_unit(env: str) -> str:
-    if env.startswith("antmaze"):
-        return "m"
-    if env.startswith("navix"):
-        return "grid cells, Manhattan"
-    return "maze cells"
+    from ucgr import tasks
+
+    return tasks.distance_unit(env)
 
 
 class CellRun:
     """One run directory (one sweep cell, or one ``ucgr train`` run): its configuration and rows."""
 
     def __init__(self, path: Path):
-        import json
-
         self.path = Path(path)
-        cfg = json.loads((self.path / "config.json").read_text()) if (self.path / "config.json").is_file() else {}
+        cfg = rundir.read_config(self.path) or {}
         self.seeds = cfg.pop("seeds", None)
         if cfg:
-            from ucgr.config import with_defaults
-
-            cfg = with_defaults(cfg)
+            cfg = rundir.with_defaults(cfg)
         self.cfg = cfg
-        self.rows = []
-        for line in (self.path / "metrics.jsonl").read_text().splitlines():
-            try:
-                self.rows.append(json.loads(line))
-            except json.JSONDecodeError:  # a row cut short: ignored
-                break
+        self.rows = rundir.read_metrics(self.path)
         self.env = cfg.get("env", self.path.name)
         self.goal = cfg.get("goal", "substate")
         self.method = cfg.get("method", "?")
@@ -184,16 +78,19 @@ class CellRun:
 
     @property
     def same_sets(self) -> bool:
-        """Whether the easy and hard sets are one set (Navix): read from the metrics themselves."""
+        """Whether the easy and hard sets are one set (Navix): the task's spec says so, or (a task this
+        build does not know) the metrics themselves."""
+        from ucgr import tasks
+
+        if tasks.known(self.env):
+            return tasks.same_eval_sets(self.env)
         keys = [k[len("easy/"):] for k in (self.rows[0] if self.rows else {}) if k.startswith("easy/")]
         return bool(self.rows) and all(r.get(f"easy/{k}") == r.get(f"hard/{k}") for r in self.rows for k in keys)
 
     @property
     def eval_sets(self) -> tuple:
         """The evaluation sets this run is compared on: crl only on the set it trained on."""
-        if self.same_sets:
-            return ("easy",)
-        return (self.desired,) if self.method == "crl" else ("easy", "hard")
+        return rundir.compared_sets(self.env, self.method, self.desired, self.same_sets)
 
 
 def find_runs(paths) -> list[CellRun]:

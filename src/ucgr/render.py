@@ -18,7 +18,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ucgr.config import ConfigError, read_run, saved_config
+from ucgr.errors import ConfigError
+from ucgr.rundir import read_run, saved_config
 
 
 class _Frame(NamedTuple):
@@ -28,7 +29,7 @@ class _Frame(NamedTuple):
 def load_run(run_dir: Path):
     """(trainer, carry of seed 0) restored from the newest checkpoint of ``run_dir``."""
     from ucgr import checkpoint as ckpt
-    from ucgr.train import make_train
+    from ucgr.loop import make_train
 
     run_dir = Path(run_dir)
     got = read_run(run_dir)
@@ -85,7 +86,7 @@ def trajectories_png(task, obs, goals, success, labels, path: Path, title: str =
     """Top-down x-y paths (obs (T, N, >=2)) over the maze, one colour per episode."""
     import matplotlib.pyplot as plt
 
-    from ucgr.plots import _draw_walls
+    from ucgr.frames import _draw_walls
 
     lay, size = task.layout, task.cell_size
     fig, ax = plt.subplots(figsize=(3.5 + 0.7 * lay.width, 1.0 + 0.7 * lay.height), dpi=100)

@@ -1,4 +1,5 @@
 """Drive a compiled training run: progress, metrics files, pictures, final parameters.
+Over 350 lines on purpose: one driver whose steps (checks, compile, chunks, evaluations, faults) read in order.
 
 The driver calls the Trainer's pure pieces, vmapped over seeds, chunk by chunk; between chunks it
 only updates the progress bar, and after each evaluation it appends one whole row per seed to the
@@ -24,6 +25,7 @@ import jax
 import numpy as np
 
 from ucgr.config import Config, ConfigError, ratio_text, resolved_summary, validate
+from ucgr.rundir import MetricsWriter, _fmt, changed_settings, write_config  # noqa: F401  (MetricsWriter: old name)
 
 
 @dataclass
@@ -42,86 +44,6 @@ class RunResult:
 def default_run_dir(cfg: Config) -> Path:
     stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
     return Path("runs") / f"{stamp}-{cfg.env}-{cfg.method}-s{cfg.seed}"
-
-
-class MetricsWriter:
-    """Appends rows to metrics.csv and metrics.jsonl; each row is written whole and synced."""
-
-    def __init__(self, run_dir: Path):
-        self.csv_path = run_dir / "metrics.csv"
-        self.jsonl_path = run_dir / "metrics.jsonl"
-        self.columns = None
-
-    def read(self) -> list[dict]:
-        if not self.jsonl_path.exists():
-            return []
-        rows = []
-        for line in self.jsonl_path.read_text().splitlines():
-            try:
-                rows.append(json.loads(line))
-            except json.JSONDecodeError:  # a row cut short by SIGKILL: dropped
-                break
-        return rows
-
-    def truncate(self, evals: int) -> list[dict]:
-        """Keep only rows of evaluations <= evals (those after a checkpoint are redone on resume)."""
-        rows = [r for r in self.read() if r["eval"] <= evals]
-        self.columns = list(rows[0].keys()) if rows else None
-        # Written beside and renamed over: a failed write (a full disk) leaves the old files as they were.
-        tmps = [(path, path.with_name(path.name + ".tmp")) for path in (self.csv_path, self.jsonl_path)]
-        try:
-            if rows:
-                for (_, tmp), (_, text) in zip(tmps, self._texts(rows, header=True)):
-                    with open(tmp, "w") as f:
-                        f.write(text)
-                        f.flush()
-                        os.fsync(f.fileno())
-            for path, tmp in tmps:
-                if rows:
-                    os.replace(tmp, path)
-                else:
-                    path.unlink(missing_ok=True)
-        finally:
-            for _, tmp in tmps:
-                tmp.unlink(missing_ok=True)
-        return rows
-
-    def texts(self, rows: list[dict]) -> list[tuple[Path, str]]:
-        """(file, text to append) for each of the two files."""
-        if self.columns is None:
-            self.columns = list(rows[0].keys())
-        return self._texts(rows, header=not self.csv_path.exists())
-
-    def _texts(self, rows, header: bool):
-        csv_text = (",".join(self.columns) + "\n" if header else "") + "".join(
-            ",".join(_fmt(r[c]) for c in self.columns) + "\n" for r in rows)
-        json_text = "".join(json.dumps(r) + "\n" for r in rows)
-        return [(self.csv_path, csv_text), (self.jsonl_path, json_text)]
-
-    def write(self, rows: list[dict]):
-        """Append ``rows`` to both files, or (an OSError, e.g. a full disk) to neither: each file is
-        cut back to what it held before, so only whole rows remain, and the error is raised."""
-        texts = self.texts(rows)
-        before = []
-        try:
-            for path, text in texts:
-                before.append((path, path.stat().st_size if path.exists() else None))
-                with open(path, "a") as f:
-                    f.write(text)
-                    f.flush()
-                    os.fsync(f.fileno())
-        except OSError:
-            for path, size in before:
-                with contextlib.suppress(OSError):
-                    if size is None:
-                        path.unlink(missing_ok=True)
-                    else:
-                        os.truncate(path, size)
-            raise
-
-
-def _fmt(v) -> str:
-    return f"{v:.6g}" if isinstance(v, float) else str(v)
 
 
 def _chunking(rounds: int, target: int = 10) -> tuple[int, int]:
@@ -186,10 +108,6 @@ def _no_space(what: str, folder: Path, need: int | None, out: Path, ckdir: Path,
         if isinstance(e, ckpt.WriteError):
             folder, need = e.folder, e.need
         raise _disk_full(what, folder, need, out, ckdir, rows()) from None
-
-
-# Test hook: poison the critic's parameters with NaN before the chunk of this evaluation (1-based).
-_POISON_ENV = "UCGR_TEST_POISON_EVAL"
 
 
 def _physical_memory() -> int | None:
@@ -275,7 +193,7 @@ def _run(cfg, seeds, progress, run_dir, resume, stop) -> RunResult:
     from tqdm.auto import tqdm
 
     from ucgr import checkpoint as ckpt
-    from ucgr.train import make_train
+    from ucgr.loop import make_train
 
     cfg = validate(cfg)
     seeds = list(seeds) if seeds is not None else [cfg.seed]
@@ -290,12 +208,11 @@ def _run(cfg, seeds, progress, run_dir, resume, stop) -> RunResult:
     trainer = make_train(cfg)
     resolved = resolved_summary(trainer.cfg)
     done_evals = lambda: len({r["eval"] for r in writer.read()})
-    changed = _changed_settings(out, cfg) if resume else None
+    changed = changed_settings(out, cfg) if resume else None
     if not resume or changed:
         # On a resume with --allow-change, config.json says what the run goes on with (resumes.jsonl what changed).
         with _no_space("config.json", out, None, out, ckdir, done_evals):
-            (out / "config.json").write_text(json.dumps({**cfg.to_dict(), "seeds": seeds, "resolved": resolved},
-                                                        indent=2) + "\n")
+            write_config(out, cfg, seeds, resolved)
     place = _placement(cfg, trainer)
     keys = jax.vmap(jax.random.PRNGKey)(np.asarray(seeds, np.uint32))
     fresh = jax.jit(jax.vmap(trainer.fresh))
@@ -351,13 +268,9 @@ def _run(cfg, seeds, progress, run_dir, resume, stop) -> RunResult:
     bar.write(disk_line)
     if resume:
         bar.write(f"resumed from {found.name}: evaluation {e0}, chunk {q0}")
-    poison = int(os.environ.get(_POISON_ENV, "0"))
     first_update, train_time, trained_steps, sps = None, 0.0, 0, float("nan")
     for e in range(e0, cfg.num_evals):
         for q in range(q0 if e == e0 else 0, n_chunks):
-            if poison == e + 1 and q == 0:
-                carry = carry._replace(learner=carry.learner._replace(
-                    critic=jax.tree.map(lambda x: x * jnp.nan, carry.learner.critic)))
             t0 = time.perf_counter()
             carry = jax.block_until_ready(chunk(carry, e * trainer.rounds_per_eval + q * per_chunk, per_chunk, True))
             dt = time.perf_counter() - t0
@@ -423,16 +336,7 @@ def _run(cfg, seeds, progress, run_dir, resume, stop) -> RunResult:
     return result
 
 
-def _changed_settings(out: Path, cfg: Config) -> dict:
-    """Settings of ``cfg`` that differ from the run's saved config.json: {name: [saved, now]}."""
-    from ucgr.config import read_run, with_defaults
-
-    got = read_run(out)
-    if got is None:
-        return {}
-    saved = with_defaults(got[0])
-    now = json.loads(json.dumps(cfg.to_dict()))   # as config.json holds it (lists, not tuples)
-    return {k: [saved.get(k), v] for k, v in now.items() if k != "run_dir" and saved.get(k) != v}
+_changed_settings = changed_settings   # old name
 
 
 def _placement(cfg: Config, trainer):
@@ -479,7 +383,7 @@ def load_params(path: Path, learner_state):
 def _save_picture(trainer, out: Path, index: int, picture):
     if trainer.task.layout is None:
         return
-    from ucgr.plots import curriculum_frame
+    from ucgr.frames import curriculum_frame
 
     frames = out / "curriculum"
     frames.mkdir(exist_ok=True)

@@ -20,6 +20,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from ucgr.config import METHODS
+
 SCALES = ("smoke", "cpu", "paper")
 
 # The smallest settings that still run every piece of a cell (shared by every method).
@@ -60,7 +62,8 @@ def _paper_ratio() -> dict:
     return dict(updates_per_round=Config().steps_per_round // PAPER_STEPS_PER_UPDATE)
 
 
-_METHODS = ("crl", "ucgr", "mega")
+# Every method, the baseline first (the order of a suite's cells).
+_METHODS = ("crl", *(m for m in METHODS if m != "crl"))
 _MAZES = ("u", "big", "hardest")
 _NAVIX = ("navix-empty", "navix-fourrooms", "navix-doorkey", "navix-keycorridor-s3r2", "navix-keycorridor-s3r3")
 

@@ -1,4 +1,5 @@
 """Grids of runs: tasks × goal spaces × methods × settings, each cell's seeds vmapped together.
+Over 350 lines on purpose: expanding a grid, running it and recording each cell's state are one workflow.
 
 ``expand`` turns a grid into cells under the fairness rules; ``run_sweep`` trains the cells one
 after another (or in ``jobs`` worker processes), each with ``ucgr.runner.run`` (all its seeds in one
@@ -27,7 +28,9 @@ from pathlib import Path
 from typing import Callable, Sequence
 
 from ucgr.cache import fast_compile_vars
-from ucgr.config import Config, ConfigError, EVAL_SETS, SETTINGS, from_dict, read_run, validate, with_defaults
+from ucgr import rundir, tasks
+from ucgr.config import Config, ConfigError, EVAL_SETS, SETTINGS, from_dict, validate
+from ucgr.rundir import read_run, with_defaults  # noqa: F401  (old names)
 
 # Settings a sweep controls itself: not allowed in --set.
 _RESERVED = {"method", "env", "goal", "seed", "run_dir"}
@@ -49,14 +52,12 @@ class Cell:
 
 
 def same_eval_sets(env: str) -> bool:
-    """Whether a task's easy and hard sets are the same (Navix: one goal), from its name alone."""
-    return env.startswith("navix-")
+    """Whether a task's easy and hard sets are the same (Navix: one goal), from its spec."""
+    return tasks.same_eval_sets(env)
 
 
 def task_available(env: str) -> bool:
-    from ucgr.envs import TASKS, _navix_known
-
-    return env in TASKS or _navix_known(env)
+    return tasks.known(env)
 
 
 def _fmt_value(v) -> str:
@@ -110,10 +111,7 @@ def expand(tasks: Sequence[str], methods: Sequence[str], goals: Sequence[str] = 
                 for d in desired:
                     cfg = from_dict({**shared, "env": env, "goal": goal, "method": method, "desired": d,
                                      "seed": seed0})
-                    if same_eval_sets(env):
-                        sets = ("easy",)
-                    else:
-                        sets = (d,) if method == "crl" else tuple(EVAL_SETS)
+                    sets = rundir.compared_sets(env, method, d)
                     name = cell_name(cfg, keys)
                     if name in names:
                         raise ConfigError(f"two cells of the sweep would be named {name}")
@@ -174,12 +172,7 @@ def cell_state(d: Path, cell: Cell) -> str:
 
 
 def _same(cell: Cell, d: Path) -> bool:
-    got = read_run(d)
-    if got is None:
-        return False
-    saved, seeds = got
-    want = {**cell.cfg.to_dict(), "run_dir": None}
-    return {**with_defaults(saved), "run_dir": None} == want and seeds == cell.seeds
+    return rundir.same_run(d, cell.cfg, cell.seeds)
 
 
 @contextlib.contextmanager

@@ -40,10 +40,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ucgr.config import ANT_PIPELINES as PIPELINES
 from ucgr.envs.base import Task
 from ucgr.envs.layouts import Layout
 from ucgr.envs.maze_goals import maze_goal_spaces
+from ucgr.tasks import ANT_PIPELINES as PIPELINES
+from ucgr.tasks import GOAL_SPACES
 
 CELL = 4.0                 # metres per layout cell
 WALL_HEIGHT = 2.0          # metres (box half-height 1.0)
@@ -52,7 +53,6 @@ HEALTHY_Z = (0.2, 1.0)     # torso height range; outside it the episode terminat
 RESET_NOISE = 0.1
 EPISODE_LENGTH = 1000
 DT = 0.05                  # seconds per environment step, every pipeline
-GOAL_SPACES = ("substate", "full")
 OBS_DIM = 29
 Q_SIZE = 15
 ACTION_DIM = 8

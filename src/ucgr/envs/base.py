@@ -8,10 +8,11 @@ Auto-reset and time limits are the loop's job: a task's ``step`` never resets it
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Callable, Optional
+from typing import TYPE_CHECKING, Any, Callable, Optional
 
-import jax
-import numpy as np
+if TYPE_CHECKING:   # annotations only: importing the protocol loads no JAX
+    import jax
+    import numpy as np
 
 EnvState = Any  # a pytree with at least a field ``obs`` (float32, shape (obs_dim,))
 

@@ -27,13 +27,13 @@ import numpy as np
 from ucgr.envs.base import Task
 from ucgr.envs.layouts import Layout
 from ucgr.envs.maze_goals import maze_goal_spaces
+from ucgr.tasks import GOAL_SPACES
 
 MAX_SPEED = 0.2
 DAMPING = 0.9
 ACCEL = 0.05
 MARGIN = 0.1
 START_NOISE = 0.1
-GOAL_SPACES = ("substate", "full")
 
 
 class PointState(NamedTuple):

@@ -14,6 +14,7 @@ import numpy as np
 
 from ucgr.envs.navix.registry import (CHANNEL_MAX, TAG_BALL, TAG_DOOR, TAG_FLOOR, TAG_GOAL, TAG_KEY,
                                       TAG_PLAYER, TAG_WALL)
+from ucgr.tasks import NAVIX_OBS
 
 if TYPE_CHECKING:
     from ucgr.envs.navix.build import _Built
@@ -49,7 +50,7 @@ def _decoder(b: _Built):
     return decode
 
 
-OBS_CODINGS = ("onehot", "onehot+player", "compact", "scaled")
+OBS_CODINGS = NAVIX_OBS   # one definition: the registry's (ucgr.tasks)
 
 
 def _cell_codes(obs, H: int, W: int):

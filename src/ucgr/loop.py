@@ -1,4 +1,5 @@
 """The training loop: one compiled program, a pure function of a key.
+Over 350 lines on purpose: the Trainer's pieces share one Carry, and the loop reads best in one place.
 
 A run is organised in *rounds*. Each round (Algorithm 1, one iteration):
   1. ``updates_per_round`` critic/actor/temperature updates on batches from the buffer;

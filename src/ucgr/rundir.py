@@ -1,0 +1,204 @@
+"""The run folder: what ``ucgr train`` writes there and how every other part reads it back.
+
+A run directory holds ``config.json`` (the settings the user set, the ``seeds`` trained together,
+and a ``resolved`` block: every task-dependent setting's value for this run), ``metrics.jsonl`` and
+``metrics.csv`` (one row per evaluation and seed, each written whole and synced), ``summary.json``,
+``checkpoints/``, ``curriculum/`` frames and ``params.msgpack``. This module is the one owner of
+those files' layout: the runner writes through it; plots, sweeps, render and benchmarks read through
+it, including runs saved by older versions of ucgr (``with_defaults``, ``saved_config``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+from pathlib import Path
+
+from ucgr import tasks as _tasks
+from ucgr.config import EVAL_SETS, Config, from_dict
+
+CONFIG = "config.json"
+METRICS_JSONL = "metrics.jsonl"
+METRICS_CSV = "metrics.csv"
+SUMMARY = "summary.json"
+
+
+# ------------------------------------------------------------------------------------------------
+# config.json
+
+def write_config(run_dir, cfg: Config, seeds, resolved: dict) -> Path:
+    """``config.json``: the settings, the seeds and the ``resolved`` block (``config.resolved_summary``)."""
+    p = Path(run_dir) / CONFIG
+    p.write_text(json.dumps({**cfg.to_dict(), "seeds": list(seeds), "resolved": resolved}, indent=2) + "\n")
+    return p
+
+
+def read_config(run_dir) -> dict | None:
+    """``config.json``'s contents as saved (None where there is none)."""
+    p = Path(run_dir) / CONFIG
+    return json.loads(p.read_text()) if p.is_file() else None
+
+
+def read_run(run_dir) -> tuple[dict, list] | None:
+    """A run directory's saved settings (``config.json`` without its ``seeds`` entry) and its seeds;
+    None where there is no ``config.json``."""
+    saved = read_config(run_dir)
+    if saved is None:
+        return None
+    saved.pop("resolved", None)   # written for the reader (resolved_summary), not a setting
+    seeds = saved.pop("seeds", [saved.get("seed", 0)])
+    return saved, seeds
+
+
+# Settings whose default for discrete (Navix) tasks changed what a run does when they were added:
+# a saved Navix run that predates one of them ran with this value, not with today's default.
+PREDATED_DISCRETE = {"sa_encoder": "concat", "actor_random_goals": 0.0}
+
+# Settings that older runs saved and ucgr no longer has (MEGA's shared pool).
+RETIRED = ("mega_pool",)
+
+
+def with_defaults(saved: dict) -> dict:
+    """A run's saved settings with the ones it predates (added to ucgr later) at the value it ran
+    with: their defaults, except ``PREDATED_DISCRETE`` for runs of a discrete-action task (Navix)."""
+    out = {**Config().to_dict(), **saved}
+    if _tasks.is_discrete(str(saved.get("env", ""))):
+        out.update({k: v for k, v in PREDATED_DISCRETE.items() if k not in saved})
+    return out
+
+
+def saved_config(saved: dict) -> Config:
+    """The Config of a run directory's ``config.json`` contents (its ``seeds`` and retired entries
+    left out)."""
+    return from_dict({k: v for k, v in with_defaults(saved).items() if k != "seeds" and k not in RETIRED})
+
+
+def changed_settings(run_dir, cfg: Config) -> dict:
+    """Settings of ``cfg`` that differ from the run's saved config.json: {name: [saved, now]}."""
+    got = read_run(run_dir)
+    if got is None:
+        return {}
+    saved = with_defaults(got[0])
+    now = json.loads(json.dumps(cfg.to_dict()))   # as config.json holds it (lists, not tuples)
+    return {k: [saved.get(k), v] for k, v in now.items() if k != "run_dir" and saved.get(k) != v}
+
+
+def same_run(run_dir, cfg: Config, seeds) -> bool:
+    """Whether ``run_dir`` holds a run of ``cfg`` (its folder aside) with these seeds."""
+    got = read_run(run_dir)
+    if got is None:
+        return False
+    saved, saved_seeds = got
+    want = {**cfg.to_dict(), "run_dir": None}
+    return {**with_defaults(saved), "run_dir": None} == want and saved_seeds == list(seeds)
+
+
+# ------------------------------------------------------------------------------------------------
+# Which evaluation sets a run is compared on
+
+def compared_sets(env: str, method: str, desired: str, same_sets: bool | None = None) -> tuple:
+    """The evaluation sets a run is compared on: one where the task's easy and hard sets are one set
+    (``same_sets``; default: the task's spec says so), ``crl`` only on the set it trained on, the
+    other methods on both."""
+    if same_sets is None:
+        same_sets = _tasks.same_eval_sets(env)
+    if same_sets:
+        return ("easy",)
+    return (desired,) if method == "crl" else tuple(EVAL_SETS)
+
+
+# ------------------------------------------------------------------------------------------------
+# metrics.jsonl and metrics.csv
+
+def read_metrics(run_dir) -> list[dict]:
+    """The rows of ``metrics.jsonl`` (a last row cut short, by SIGKILL, is dropped); [] where none."""
+    p = Path(run_dir) / METRICS_JSONL
+    if not p.exists():
+        return []
+    rows = []
+    for line in p.read_text().splitlines():
+        try:
+            rows.append(json.loads(line))
+        except json.JSONDecodeError:  # a row cut short: dropped
+            break
+    return rows
+
+
+def _fmt(v) -> str:
+    return f"{v:.6g}" if isinstance(v, float) else str(v)
+
+
+class MetricsWriter:
+    """Appends rows to metrics.csv and metrics.jsonl; each row is written whole and synced."""
+
+    def __init__(self, run_dir: Path):
+        run_dir = Path(run_dir)
+        self.run_dir = run_dir
+        self.csv_path = run_dir / METRICS_CSV
+        self.jsonl_path = run_dir / METRICS_JSONL
+        self.columns = None
+
+    def read(self) -> list[dict]:
+        return read_metrics(self.run_dir)
+
+    def truncate(self, evals: int) -> list[dict]:
+        """Keep only rows of evaluations <= evals (those after a checkpoint are redone on resume)."""
+        rows = [r for r in self.read() if r["eval"] <= evals]
+        self.columns = list(rows[0].keys()) if rows else None
+        # Written beside and renamed over: a failed write (a full disk) leaves the old files as they were.
+        tmps = [(path, path.with_name(path.name + ".tmp")) for path in (self.csv_path, self.jsonl_path)]
+        try:
+            if rows:
+                for (_, tmp), (_, text) in zip(tmps, self._texts(rows, header=True)):
+                    with open(tmp, "w") as f:
+                        f.write(text)
+                        f.flush()
+                        os.fsync(f.fileno())
+            for path, tmp in tmps:
+                if rows:
+                    os.replace(tmp, path)
+                else:
+                    path.unlink(missing_ok=True)
+        finally:
+            for _, tmp in tmps:
+                tmp.unlink(missing_ok=True)
+        return rows
+
+    def texts(self, rows: list[dict]) -> list[tuple[Path, str]]:
+        """(file, text to append) for each of the two files."""
+        if self.columns is None:
+            self.columns = list(rows[0].keys())
+        return self._texts(rows, header=not self.csv_path.exists())
+
+    def _texts(self, rows, header: bool):
+        csv_text = (",".join(self.columns) + "\n" if header else "") + "".join(
+            ",".join(_fmt(r[c]) for c in self.columns) + "\n" for r in rows)
+        json_text = "".join(json.dumps(r) + "\n" for r in rows)
+        return [(self.csv_path, csv_text), (self.jsonl_path, json_text)]
+
+    def write(self, rows: list[dict]):
+        """Append ``rows`` to both files, or (an OSError, e.g. a full disk) to neither: each file is
+        cut back to what it held before, so only whole rows remain, and the error is raised."""
+        texts = self.texts(rows)
+        before = []
+        try:
+            for path, text in texts:
+                before.append((path, path.stat().st_size if path.exists() else None))
+                with open(path, "a") as f:
+                    f.write(text)
+                    f.flush()
+                    os.fsync(f.fileno())
+        except OSError:
+            for path, size in before:
+                with contextlib.suppress(OSError):
+                    if size is None:
+                        path.unlink(missing_ok=True)
+                    else:
+                        os.truncate(path, size)
+            raise
+
+
+__all__ = ["CONFIG", "METRICS_JSONL", "METRICS_CSV", "SUMMARY", "write_config", "read_config", "read_run",
+           "PREDATED_DISCRETE", "RETIRED", "with_defaults", "saved_config", "changed_settings", "same_run",
+           "compared_sets", "read_metrics", "MetricsWriter"]
