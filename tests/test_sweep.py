@@ -275,31 +275,47 @@ def test_plot_command(tmp_path, capsys):
 
 
 # ---------------------------------------------------------------------------------------------
-# whole suites at the smoke scale (about a minute each; -m suite runs only them)
+# suites at the smoke scale: CI runs a part of each (every method, both goal spaces of one maze,
+# two Navix tasks); the whole suites are `slow` (-m suite selects these checks alone)
+SMOKE_PARTS = {"pointmaze": ["pointmaze-u"], "navix": ["navix-empty", "navix-keycorridor-s3r2"]}
 
-@pytest.mark.suite
-@pytest.mark.parametrize("suite", ["pointmaze", "navix"])
-def test_smoke_suite_runs_and_draws_its_figure(tmp_path, suite, capsys):
+
+def _smoke_suite(tmp_path, suite, envs, capsys):
     import time
 
     from ucgr.plots import draw_figure, find_runs
 
     out = tmp_path / suite
     t0 = time.perf_counter()
-    cli.main(["sweep", "--suite", suite, "--scale", "smoke", "--out", str(out), "--quiet"])
+    cli.main(["sweep", "--suite", suite, "--scale", "smoke", "--out", str(out), "--quiet"]
+             + (["--env", ",".join(envs)] if envs else []))
     wall = time.perf_counter() - t0
     cells, _ = sw.suite_cells(suite, "smoke")
+    cells = [c for c in cells if not envs or c.cfg.env in envs]
     for c in cells:
         assert (out / c.name / sw.DONE).is_file(), c.name
     for f in ("success.png", "success.pdf", "maintenance.png", "distance.png", "final.md", "final.csv"):
         assert (out / "figures" / f).is_file(), f
     fig, ps = draw_figure(find_runs([out]), "success")
-    n_panels = {"pointmaze": 3 * 2 * 2, "navix": 5}[suite]
-    assert len(ps) == n_panels
+    tasks = len(envs) if envs else {"pointmaze": 3, "navix": 5}[suite]
+    assert len(ps) == tasks * {"pointmaze": 2 * 2, "navix": 1}[suite]
     for p in ps:
         assert sorted(ln.get_label() for ln in p["ax"].lines) == ["crl", "mega", "ucgr"], p["title"]
     with capsys.disabled():
         print(f"\n{suite} smoke suite: {len(cells)} cells in {wall:.0f}s")
+
+
+@pytest.mark.suite
+@pytest.mark.parametrize("suite", ["pointmaze", "navix"])
+def test_smoke_suite_part_runs_and_draws_its_figure(tmp_path, suite, capsys):
+    _smoke_suite(tmp_path, suite, SMOKE_PARTS[suite], capsys)
+
+
+@pytest.mark.suite
+@pytest.mark.slow
+@pytest.mark.parametrize("suite", ["pointmaze", "navix"])
+def test_smoke_suite_runs_and_draws_its_figure(tmp_path, suite, capsys):
+    _smoke_suite(tmp_path, suite, None, capsys)
 
 
 def test_a_setting_added_later_counts_as_its_default(tmp_path):
