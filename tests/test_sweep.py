@@ -147,16 +147,23 @@ def test_interrupted_sweep_restarts_and_skips_finished_cells(tmp_path, monkeypat
     assert status["counts"] == {"done": 2}
 
 
+def _finished_run(cfg, seeds, run_dir):
+    """What a fake ``runner.run`` returns for a cell that trained: its config.json and one row a seed."""
+    from ucgr import runner
+
+    run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / "config.json").write_text(json.dumps({**cfg.to_dict(), "seeds": seeds}))
+    rows = [{"seed": s, "eval": 1, "env_steps": 512, "easy/success": 0.5, "hard/success": 0.25} for s in seeds]
+    return runner.RunResult(run_dir=run_dir, rows=rows, wall_time=1.0, env_steps=512)
+
+
 def test_failed_cell_is_reported_and_the_others_run(tmp_path, monkeypatch, capsys):
     from ucgr import runner
 
     def fake(cfg, seeds=None, run_dir=None, **kw):
         if cfg.method == "mega":
             raise runner.NonFiniteError("non-finite parameters during evaluation interval 1")
-        run_dir.mkdir(parents=True, exist_ok=True)
-        (run_dir / "config.json").write_text(json.dumps({**cfg.to_dict(), "seeds": seeds}))
-        rows = [{"seed": s, "eval": 1, "env_steps": 512, "easy/success": 0.5, "hard/success": 0.25} for s in seeds]
-        return runner.RunResult(run_dir=run_dir, rows=rows, wall_time=1.0, env_steps=512)
+        return _finished_run(cfg, seeds, run_dir)
 
     monkeypatch.setattr(runner, "run", fake)
     cells = sw.expand(["pointmaze-u"], ["mega", "ucgr"], ["substate"], 2, TINY)
@@ -488,10 +495,7 @@ def test_a_full_disk_stops_the_sweep_and_the_cell_runs_again(tmp_path, monkeypat
         calls.append((cfg.method, resume))
         if len(calls) == 1:
             raise runner.DiskFull("disk full: writing checkpoint ckpt_00001_000.npz needs 1,000 bytes")
-        run_dir.mkdir(parents=True, exist_ok=True)
-        (run_dir / "config.json").write_text(json.dumps({**cfg.to_dict(), "seeds": seeds}))
-        rows = [{"seed": s, "eval": 1, "env_steps": 512, "easy/success": 0.5, "hard/success": 0.25} for s in seeds]
-        return runner.RunResult(run_dir=run_dir, rows=rows, wall_time=1.0, env_steps=512)
+        return _finished_run(cfg, seeds, run_dir)
 
     monkeypatch.setattr(runner, "run", fake)
     args = ["sweep", "--env", "pointmaze-u", "--method", "mega,ucgr", "--quiet", "--no-plot", "--out", str(tmp_path),
