@@ -88,15 +88,8 @@ def _frontier_panel(ax, picture, method):
     ax.set_xlabel("buffer goals in the candidate's cell (+1)", fontsize=6)
     ax.set_ylabel(_SCORE_LABEL.get(method, "score"), fontsize=6)
     ax.tick_params(labelsize=6)
-    ok &= np.isfinite(v)
-    r = _spearman(s[ok], v[ok]) if ok.sum() > 2 else float("nan")
-    ax.set_title(f"candidates: rank corr. {r:+.2f}", fontsize=7)
-
-
-def _spearman(x, y) -> float:
-    from ucgr.evaluate import rank_correlation
-
-    return float(rank_correlation(np.asarray(x, np.float32), np.asarray(y, np.float32)))
+    # the evaluation's own curriculum/score_visits_corr, not a second computation here
+    ax.set_title(f"candidates: rank corr. {float(picture.get('frontier_corr', np.nan)):+.2f}", fontsize=7)
 
 
 def curriculum_gif(run_dir: Path, out: Path | None = None, fps: float = 2.0) -> Path:

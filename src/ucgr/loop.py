@@ -137,16 +137,17 @@ class Trainer:
         def step(s, k):
             env, t, ep_id, goal, visited, cmd = s
             k_act, k_reset, k_eps, k_rand = jax.random.split(k, 4)
-            rand = self.learner.random_action(k_rand, E)
             if learning is False:
-                action = rand
+                action = self.learner.random_action(k_rand, E)
             else:
                 action = self.learner.act(c.learner.actor, env.obs, goal, k_act)
                 # epsilon-uniform behaviour (see Config.explore_eps): a state where the policy has
                 # collapsed still sees every action now and then, so the critic can correct it;
                 # the prefill (learning false) acts at random throughout (Algorithm 1, line 2).
-                take = (jax.random.uniform(k_eps, (E,)) < self.cfg.explore_eps) | jnp.logical_not(learning)
-                action = jnp.where(take.reshape((-1,) + (1,) * (action.ndim - 1)), rand, action)
+                if learning is not True or self.cfg.explore_eps > 0:
+                    rand = self.learner.random_action(k_rand, E)
+                    take = (jax.random.uniform(k_eps, (E,)) < self.cfg.explore_eps) | jnp.logical_not(learning)
+                    action = jnp.where(take.reshape((-1,) + (1,) * (action.ndim - 1)), rand, action)
             nxt, terminated = v_step(env, action)
             next_goal = v_goal_of(nxt.obs)
             t1 = t + 1
@@ -291,13 +292,15 @@ class Trainer:
         distinct, top = evaluation.goal_diversity(c.cmd.goals, age < jnp.minimum(c.cmd.count, CMD_LOG))
         metrics["curriculum/distinct_goals"] = distinct
         metrics["curriculum/top_goal_share"] = top
-        frontier = self._frontier(c, k_pic)
+        achieved = replay.sample_goals(c.buffer, k_pic, PICTURE_ACHIEVED)
+        frontier = self._frontier(c, achieved, k_pic)
         metrics["curriculum/score_visits_corr"] = frontier["corr"]
         mask = jnp.asarray(self.goal_cell_mask)
         metrics["curriculum/coverage"] = jnp.sum(c.visited & mask) / jnp.maximum(jnp.sum(mask), 1)
         metrics["env_steps"] = c.env_steps
-        picture = {**self._picture(c, k_pic), "distinct": distinct, "top_share": top,
-                   "cand_scores": frontier["scores"], "cand_visits": frontier["visits"]}
+        picture = {**self._picture(c, achieved), "distinct": distinct, "top_share": top,
+                   "cand_scores": frontier["scores"], "cand_visits": frontier["visits"],
+                   "frontier_corr": frontier["corr"]}
         c = c._replace(key=key, stats=self._zero_stats(),
                        cmd=c.cmd._replace(count=jnp.zeros((), jnp.int32), dist_sum=jnp.zeros(()), dist_sq=jnp.zeros(())))
         return c, metrics, picture
@@ -309,24 +312,23 @@ class Trainer:
             return lambda obs, g, k: jnp.argmax(self.learner.q_all(c.learner.critic, obs, g), -1)
         return lambda obs, g, k: self.learner.act(c.learner.actor, obs, g, k, deterministic=kind == "greedy")
 
-    def _frontier(self, c: Carry, key):
+    def _frontier(self, c: Carry, achieved, key):
         """Does the strategy's score see the frontier? Up to FRONTIER candidates of its pool, their
-        scores, how many of PICTURE_ACHIEVED buffer goals share each one's cell, and the rank
+        scores, how many of the ``achieved`` buffer goals share each one's cell, and the rank
         correlation of the two (positive: a low score marks a rarely visited cell)."""
         goals = c.strat.goals.reshape(-1, c.strat.goals.shape[-1])
         scores = c.strat.scores.reshape(-1)
         pick = jax.random.choice(jax.random.fold_in(key, 1), goals.shape[0], (min(FRONTIER, goals.shape[0]),),
                                  replace=False)
         goals, scores = goals[pick], scores[pick]
-        achieved = replay.sample_goals(c.buffer, key, PICTURE_ACHIEVED)
-        per_cell = jax.ops.segment_sum(jnp.ones(PICTURE_ACHIEVED), self._cell_index(self.task.goal_xy(achieved)),
+        per_cell = jax.ops.segment_sum(jnp.ones(achieved.shape[0]), self._cell_index(self.task.goal_xy(achieved)),
                                        num_segments=self.num_cells)
         visits = per_cell[self._cell_index(self.task.goal_xy(goals))]
         return {"scores": scores, "visits": visits, "corr": evaluation.rank_correlation(scores, visits)}
 
-    def _picture(self, c: Carry, key):
+    def _picture(self, c: Carry, achieved):
         """What the curriculum looked like: achieved goals, recent commands, the strategy's score."""
-        pic = {"achieved": replay.sample_goals(c.buffer, key, PICTURE_ACHIEVED),
+        pic = {"achieved": achieved,
                "commanded": c.cmd.goals, "commanded_n": jnp.minimum(c.cmd.count, CMD_LOG)}
         if self.picture_xy is not None:
             g = jax.vmap(self.task.xy_to_goal)(self.picture_xy)

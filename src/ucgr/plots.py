@@ -15,7 +15,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from ucgr import rundir  # noqa: E402
-from ucgr.frames import (_SCORE_LABEL, _draw_walls, _frontier_panel, _has_frontier, _spearman,  # noqa: E402,F401
+from ucgr.frames import (_SCORE_LABEL, _draw_walls, _frontier_panel, _has_frontier,  # noqa: E402,F401
                          curriculum_frame, curriculum_gif)
 
 
