@@ -40,10 +40,11 @@ def test_documented_budget_pointmaze_u(tmp_path, user_environ):
 
 @pytest.mark.parametrize("method", ["crl", "ucgr"])
 def test_navix_empty_three_seeds_at_the_defaults(tmp_path, user_environ, method):
-    """At the defaults (compact input, 1 update per 16 env steps, sampled evaluation), three seeds
-    vmapped in one run all end at success >= 0.9 on navix-empty (8x8) within 120k steps per seed
-    (about 100 s here). Measured at 300k steps: both methods had all three seeds at 1.0 from the
-    first evaluation (74k) on (docs/results.md)."""
+    """At the defaults (64 environments, compact input, 1 update per 16 env steps, sampled
+    evaluation), three seeds vmapped in one run all end at success >= 0.9 on navix-empty (8x8)
+    within 120k steps per seed (crl 176 s, ucgr 185 s here beside two trainings). Measured at 200k
+    steps with 64 environments: the mean over three seeds was 1.00 from 95k (crl) and 78k (ucgr) on
+    (docs/results.md)."""
     rows = train(tmp_path, user_environ, seeds=3, env="navix-empty", method=method, steps=120_000, num_evals=3,
                  eval_episodes=16)
     last = {r["seed"]: r["easy/success"] for r in rows if r["eval"] == 3}

@@ -199,13 +199,13 @@ def test_changed_settings_refused_on_restart(tmp_path, monkeypatch):
 # ---------------------------------------------------------------------------------------------
 # figures: the plotted mean and band are numpy's mean and std over seeds
 
-def _fake_run(root, name, method, desired, seeds, steps, rng, env="pointmaze-u"):
+def _fake_run(root, name, method, desired, seeds, steps, rng, env="pointmaze-u", **settings):
     from ucgr.config import Config
 
     d = root / name
     d.mkdir(parents=True)
-    (d / "config.json").write_text(json.dumps({**Config(env=env, method=method, desired=desired).to_dict(),
-                                               "seeds": seeds}))
+    cfg = Config(env=env, method=method, desired=desired, **settings)
+    (d / "config.json").write_text(json.dumps({**cfg.to_dict(), "seeds": seeds}))
     vals = {}
     with open(d / "metrics.jsonl", "w") as f:
         for e, x in enumerate(steps, 1):
@@ -323,6 +323,20 @@ def test_smoke_suite_part_runs_and_draws_its_figure(tmp_path, suite, capsys):
 @pytest.mark.parametrize("suite", ["pointmaze", "navix"])
 def test_smoke_suite_runs_and_draws_its_figure(tmp_path, suite, capsys):
     _smoke_suite(tmp_path, suite, None, capsys)
+
+
+def test_a_method_setting_is_a_variant_only_among_that_methods_runs(tmp_path):
+    """A crl run made when MEGA's default differed is not labelled by MEGA's setting; two MEGA runs
+    that differ in it are."""
+    from ucgr.plots import find_runs, panels
+
+    rng = np.random.default_rng(0)
+    _fake_run(tmp_path, "c", "crl", "easy", [0], [1000], rng, mega_kde_samples=10_000)
+    _fake_run(tmp_path, "m1", "mega", "easy", [0], [1000], rng, mega_kde_samples=500)
+    _fake_run(tmp_path, "m2", "mega", "easy", [0], [1000], rng, mega_kde_samples=2000)
+    easy = panels(find_runs([tmp_path]))[0]
+    assert sorted(s["label"] for s in easy["series"]) == [
+        "crl", "mega (mega_kde_samples=2000)", "mega (mega_kde_samples=500)"]
 
 
 def test_a_setting_added_later_counts_as_its_default(tmp_path):

@@ -108,7 +108,7 @@ def test_a_run_too_big_for_memory_is_refused_before_compiling(tiny_cfg, tmp_path
 def test_update_ratio_defaults_follow_the_task_family():
     """--updates-per-round left unset takes its family's default; the paper scale of every suite
     runs JaxGCRL's ratio (one update per 16 env steps); a value given is kept."""
-    from ucgr import suites
+    from ucgr import suites, tasks
     from ucgr.config import FAMILY_DEFAULTS, PAPER_STEPS_PER_UPDATE, Config, ratio_text, resolve
 
     for env, discrete in (("pointmaze-u", False), ("antmaze-u", False), ("navix-empty", True)):
@@ -118,8 +118,24 @@ def test_update_ratio_defaults_follow_the_task_family():
     assert ratio_text(resolve(Config(env="pointmaze-u", updates_per_round=64), False)).endswith(
         "1 update per 64 env steps")
     for suite in suites.SUITES.values():
-        paper = Config(**suite.scale("paper").settings)
-        assert paper.steps_per_round / paper.updates_per_round == PAPER_STEPS_PER_UPDATE, suite.name
+        for env in suite.tasks:
+            paper = resolve(Config(env=env, **suite.scale("paper").settings), tasks.is_discrete(env))
+            assert paper.steps_per_round / paper.updates_per_round == PAPER_STEPS_PER_UPDATE, env
+
+
+def test_number_of_environments_follows_the_task_family():
+    """--num-envs unset: 64 on Navix (measured: crl learns DoorKey there), 256 elsewhere, before and
+    after resolving (the derived sizes need no resolving); a value given is kept; the 1/16 ratio
+    of Navix holds at its default."""
+    from ucgr.config import Config, resolve
+
+    for env, discrete, n in (("pointmaze-u", False, 256), ("antmaze-u", False, 256), ("navix-empty", True, 64)):
+        raw = Config(env=env)
+        assert raw.num_envs is None and raw.n_envs == n and raw.steps_per_round == n * raw.unroll_length
+        assert resolve(raw, discrete).num_envs == n
+        assert resolve(Config(env=env, num_envs=8), discrete).num_envs == 8
+    navix = resolve(Config(env="navix-doorkey"), True)
+    assert navix.steps_per_round / navix.updates_per_round == 16
 
 
 def test_goal_diversity_of_scripted_commands():

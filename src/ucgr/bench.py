@@ -93,6 +93,16 @@ def _cases(cfg: Config, rounds: int, seeds: Sequence[int], parts: bool):
     return cases, init_s, cfg
 
 
+def _paper_text(cfg: Config) -> str:
+    """Whether ``cfg``'s (resolved) ratio is the paper's, and if not the flag that gives it."""
+    from ucgr.config import PAPER_STEPS_PER_UPDATE
+
+    if cfg.steps_per_round / cfg.updates_per_round == PAPER_STEPS_PER_UPDATE:
+        return "the paper's ratio (JaxGCRL's)"
+    return (f"the paper's 1 per {PAPER_STEPS_PER_UPDATE} is --updates-per-round "
+            f"{max(1, cfg.steps_per_round // PAPER_STEPS_PER_UPDATE)}")
+
+
 def peak_memory() -> dict:
     out = {"host_peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
     stats = jax.devices()[0].memory_stats() if hasattr(jax.devices()[0], "memory_stats") else None
@@ -111,7 +121,7 @@ def bench(cfg: Config, methods: Sequence[str] | None = None, seeds: Sequence[int
         cases, init_s, resolved = _cases(cfg.replace(method=m), rounds, seeds, parts)
         results["methods"][m] = {"init_and_prefill_s": init_s,
                                  "env_steps_per_update": resolved.steps_per_round / resolved.updates_per_round}
-        echo(f"{m}: {ratio_text(resolved)}")
+        echo(f"{m}: {ratio_text(resolved)}; {_paper_text(resolved)}")
         all_cases += cases
         echo(f"compiled {m}: " + ", ".join(f"{c.name.split('/', 1)[1]} {c.compile_s:.1f}s" for c in cases))
     for _ in range(reps):
@@ -124,7 +134,7 @@ def bench(cfg: Config, methods: Sequence[str] | None = None, seeds: Sequence[int
     for m, r in results["methods"].items():
         if "acting" in r:
             echo(f"{m:5s} random actions {r['random_acting']['per_sec']:>12,.0f} env steps/s "
-                 f"({cfg.num_envs} envs, with auto-reset and buffer inserts)")
+                 f"({cfg.n_envs} envs, with auto-reset and buffer inserts)")
             echo(f"{m:5s} acting alone   {r['acting']['per_sec']:>12,.0f} env steps/s")
             echo(f"{m:5s} updates alone  {r['updates']['per_sec']:>12,.1f} updates/s "
                  f"(batch {cfg.batch_size})")

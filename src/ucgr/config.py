@@ -44,10 +44,11 @@ class Config:
     method: str = _s("ucgr", "goal-selection strategy", choices=METHODS)
     steps: int = _s(1_000_000, "total environment steps (all parallel envs together)", lo=1)
     seed: int = _s(0, "random seed", lo=0)
-    num_envs: int = _s(256, "parallel training environments", lo=1)
+    num_envs: Optional[int] = _s(None, "parallel training environments (default: pointmaze 256, antmaze 256, "
+                                 "navix 64)", lo=1)
     unroll_length: int = _s(16, "environment steps per env between rounds of updates", lo=1)
     updates_per_round: Optional[int] = _s(None, "updates per round of num_envs x unroll_length env steps (default: "
-                                          "pointmaze 16, antmaze 256, navix 256)", lo=1)
+                                          "pointmaze 16, antmaze 256, navix 64)", lo=1)
     prefill_steps: int = _s(25_600, "environment steps of random actions before learning (Alg. 1, line 2)", lo=0)
     buffer_size: int = _s(1_000_000, "replay capacity in transitions (first in, first out)", lo=1)
     num_evals: int = _s(20, "evaluations during training (evenly spaced)", lo=1)
@@ -115,8 +116,13 @@ class Config:
 
     # Derived sizes: the loop is organised in rounds of `unroll_length` steps of every env.
     @property
+    def n_envs(self) -> int:
+        """``num_envs``, or the task family's default where it is unset (resolved or not)."""
+        return self.num_envs if self.num_envs is not None else _family_default("num_envs", self.env)
+
+    @property
     def steps_per_round(self) -> int:
-        return self.num_envs * self.unroll_length
+        return self.n_envs * self.unroll_length
 
     @property
     def rounds_per_eval(self) -> int:
@@ -157,6 +163,7 @@ ACTION_SPACE_DEFAULTS = {
 # The update ratio is chosen per family by measured time to success on the CPU (README).
 FAMILY_DEFAULTS = {
     "updates_per_round": {fam: spec.updates_per_round for fam, spec in _tasks.families().items()},
+    "num_envs": {fam: spec.num_envs for fam, spec in _tasks.families().items()},
 }
 # JaxGCRL's CRL, the paper's backbone: about one update of batch 256 per 16 environment steps.
 PAPER_STEPS_PER_UPDATE = 16
@@ -171,7 +178,8 @@ def _family_default(name: str, env: str):
     spec = _tasks.find(env)
     if spec is not None:
         return getattr(spec, name)
-    return FAMILY_DEFAULTS[name][family(env)]
+    # A task the registry does not know (validation names it): the spec's own default meanwhile.
+    return FAMILY_DEFAULTS[name].get(family(env), _tasks.TaskSpec.__dataclass_fields__[name].default)
 
 
 def for_actions(cfg: "Config", name: str, discrete: bool):
@@ -202,7 +210,7 @@ def resolved_summary(cfg: "Config") -> dict:
 
 def ratio_text(cfg: "Config") -> str:
     """'256 updates per round of 256 envs x 16 steps: 1 update per 16 env steps' (``cfg`` resolved)."""
-    return (f"{cfg.updates_per_round} updates per round of {cfg.num_envs} envs x {cfg.unroll_length} steps: "
+    return (f"{cfg.updates_per_round} updates per round of {cfg.n_envs} envs x {cfg.unroll_length} steps: "
             f"1 update per {cfg.steps_per_round / cfg.updates_per_round:g} env steps")
 
 
@@ -295,8 +303,8 @@ def validate(cfg: Config) -> Config:
             f"num_evals*num_envs*unroll_length = {need}")
     if cfg.ucgr_candidates == "batch" and cfg.ucgr_subset > cfg.batch_size:
         raise ConfigError(f"ucgr_subset ({cfg.ucgr_subset}) is larger than the candidate batch ({cfg.batch_size})")
-    if cfg.devices > 1 and (cfg.num_envs % cfg.devices or cfg.batch_size % cfg.devices):
-        raise ConfigError(f"num_envs ({cfg.num_envs}) and batch_size ({cfg.batch_size}) must be divisible by "
+    if cfg.devices > 1 and (cfg.n_envs % cfg.devices or cfg.batch_size % cfg.devices):
+        raise ConfigError(f"num_envs ({cfg.n_envs}) and batch_size ({cfg.batch_size}) must be divisible by "
                           f"devices ({cfg.devices})")
     if cfg.mega_q_cutoff is not None and int(cfg.mega_q_cutoff * cfg.mega_candidates) >= cfg.mega_candidates:
         raise ConfigError(f"mega_q_cutoff ({cfg.mega_q_cutoff}) would drop all {cfg.mega_candidates} candidates")

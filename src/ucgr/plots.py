@@ -54,6 +54,15 @@ _NOT_VARIANTS = {"method", "desired", "seed", "run_dir"}
 _LINESTYLES = ("-", "--", ":", "-.")
 
 
+def _concerns(key: str, method: str) -> bool:
+    """Whether setting ``key`` changes what ``method`` does: ``mega_*`` only MEGA, ``ucgr_*`` only UCGR
+    (so a crl run from before a MEGA setting changed is not drawn as a variant of it)."""
+    for m in ("mega", "ucgr"):
+        if key.startswith(m + "_"):
+            return method == m
+    return True
+
+
 def _distance_unit(env: str) -> str:
     from ucgr import tasks
 
@@ -140,10 +149,11 @@ def panels(runs: list[CellRun], metric: str = "success", eval_set: str | None = 
     for env, goal, s in order:
         members = groups[(env, goal, s)]
         keys = sorted({k for r in members for k in r.cfg} - _NOT_VARIANTS)
-        varying = [k for k in keys if len({repr(r.cfg.get(k)) for r in members}) > 1]
+        varying = [k for k in keys
+                   if len({repr(r.cfg.get(k)) for r in members if _concerns(k, r.method)}) > 1]
         series = []
         for r in sorted(members, key=lambda r: (_METHOD_ORDER.get(r.method, 9), [repr(r.cfg.get(k)) for k in varying])):
-            variant = ", ".join(f"{k}={r.cfg.get(k)}" for k in varying)
+            variant = ", ".join(f"{k}={r.cfg.get(k)}" for k in varying if _concerns(k, r.method))
             x, m, sd, n = seed_stats(r.rows, f"{s}/{metric}")
             series.append({"label": r.method + (f" ({variant})" if variant else ""), "method": r.method,
                            "variant": variant, "x": x, "mean": m, "std": sd, "seeds": n, "run": str(r.path),

@@ -347,8 +347,8 @@ def _placement(cfg: Config, trainer):
     n = cfg.devices or jax.device_count()
     if n == 1:
         return lambda carry: carry
-    if cfg.num_envs % n or cfg.batch_size % n:
-        raise ConfigError(f"num_envs ({cfg.num_envs}) and batch_size ({cfg.batch_size}) must be divisible by "
+    if cfg.n_envs % n or cfg.batch_size % n:
+        raise ConfigError(f"num_envs ({cfg.n_envs}) and batch_size ({cfg.batch_size}) must be divisible by "
                           f"the {n} devices")
     mesh = parallel.make_mesh(n)
     trainer.constrain_batch = parallel.batch_constraint(mesh)

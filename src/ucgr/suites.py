@@ -56,10 +56,12 @@ class Suite:
 
 
 def _paper_ratio() -> dict:
-    """The paper's update ratio (JaxGCRL's CRL: one update per 16 env steps) at the default sizes."""
+    """The paper's update ratio (JaxGCRL's CRL: one update per 16 env steps) with JaxGCRL's 256
+    environments, for every family (a GPU's sizes, not the CPU defaults)."""
     from ucgr.config import PAPER_STEPS_PER_UPDATE, Config
 
-    return dict(updates_per_round=Config().steps_per_round // PAPER_STEPS_PER_UPDATE)
+    cfg = Config(num_envs=256)
+    return dict(num_envs=cfg.num_envs, updates_per_round=cfg.steps_per_round // PAPER_STEPS_PER_UPDATE)
 
 
 # Every method, the baseline first (the order of a suite's cells).

@@ -46,7 +46,7 @@ def q_cut(values, fraction: float):
 
 
 def make(cfg, task, learner) -> GoalStrategy:
-    n, c, e = cfg.mega_kde_samples, cfg.mega_candidates, cfg.num_envs
+    n, c, e = cfg.mega_kde_samples, cfg.mega_candidates, cfg.n_envs
     every = refit_every(cfg, task)
     start_obs = task.reset(jax.random.PRNGKey(0)).obs
 
