@@ -1,5 +1,6 @@
-"""Random-action env steps/s of antmaze-u (merged walls, and one box per wall cell) against Brax's
-plain ant, same pipeline, in one process, so that load from elsewhere hits them alike.
+"""Random-action env steps/s of antmaze-u (the task: merged walls with the cheaper exact contacts of
+ucgr.envs.ant_contacts; merged walls with MJX's and Brax's own contacts; one box per wall cell)
+against Brax's plain ant, same pipeline, in one process, so that load from elsewhere hits them alike.
 
     python benchmarks/ant_walls.py [--maze u] [--envs 256] [--steps 50] [--pipeline spring] [--reps 3]
 
@@ -30,8 +31,8 @@ p.add_argument("--reps", type=int, default=3)
 a = p.parse_args()
 
 
-def maze_variant(merge):
-    task = make_ant_maze(BUILTIN[a.maze], pipeline=a.pipeline, merge_walls=merge)
+def maze_variant(merge, fast=True):
+    task = make_ant_maze(BUILTIN[a.maze], pipeline=a.pipeline, merge_walls=merge, fast_contacts=fast)
     return task.reset, lambda s, act: task.step(s, act)
 
 
@@ -61,8 +62,9 @@ def compiled(reset, step):
 
 
 lay = BUILTIN[a.maze]
-variants = {f"antmaze-{a.maze} merged walls ({len(wall_boxes(lay))} boxes)": maze_variant(True),
-            f"antmaze-{a.maze} one box per wall cell ({int(lay.walls.sum())} boxes)": maze_variant(False),
+variants = {f"antmaze-{a.maze} merged walls ({len(wall_boxes(lay))} boxes), fast contacts": maze_variant(True),
+            f"antmaze-{a.maze} merged walls, MJX's contacts": maze_variant(True, fast=False),
+            f"antmaze-{a.maze} one box per wall cell ({int(lay.walls.sum())} boxes), MJX's": maze_variant(False, False),
             "brax ant (no walls)": plain_ant()}
 runs = {name: compiled(*fns) for name, fns in variants.items()}
 times = {name: [] for name in runs}
@@ -75,5 +77,5 @@ for r in range(a.reps + 1):            # interleaved; the first pass warms up
 rate = {name: a.envs * a.steps / sorted(t)[len(t) // 2] for name, t in times.items()}
 plain = rate["brax ant (no walls)"]
 for name, (fn, compile_s) in runs.items():
-    print(f"{name:45s} compile {compile_s:6.1f} s  {rate[name]:>8,.0f} env steps/s  "
+    print(f"{name:58s} compile {compile_s:6.1f} s  {rate[name]:>8,.0f} env steps/s  "
           f"{rate[name] / plain:.2f} of the plain ant")

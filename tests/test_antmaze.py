@@ -238,21 +238,62 @@ def test_an_ant_thrown_at_a_merged_wall_is_stopped_by_it():
     """The spring pipeline's ant, started at R = cell (1, 1) of the U maze with its torso moving at
     8 m/s towards the wall row i = 0 (whose face is at x = 2 m; sliding friction alone would stop it
     about 3 m on), comes within 1.5 m of the face and stays on the free side for 2 s; the torso
-    follows the same path to 1e-3 m as with one box per wall cell (the walls are the same)."""
+    follows the same path to 1e-3 m as with one box per wall cell and MJX's and Brax's own
+    contacts (the walls and the contacts are the same)."""
     import jax
     import jax.numpy as jnp
 
-    def torso_path(merge):
+    from ucgr.envs import ant_contacts
+
+    def torso_path(merge, fast):
         sys, pipe, n_frames = ant_maze.load_system(BUILTIN["u"], "spring", merge)
+        substep = ant_contacts.stepper(sys, pipe, fast)
         q = jnp.asarray(sys.init_q).at[:2].set(jnp.array([4.0, 4.0]))
         qd = jnp.zeros(sys.qd_size()).at[0].set(-8.0)
 
         def step(ps, _):
-            ps = jax.lax.fori_loop(0, n_frames, lambda _, p: pipe.step(sys, p, jnp.zeros(8)), ps)
+            ps = jax.lax.fori_loop(0, n_frames, lambda _, p: substep(p, jnp.zeros(8)), ps)
             return ps, ps.q[:3]
 
         return np.asarray(jax.jit(lambda: jax.lax.scan(step, pipe.init(sys, q, qd), None, length=40)[1])())
 
-    merged = torso_path(True)
+    merged = torso_path(True, fast=True)            # as the task runs
     assert 2.0 < merged[:, 0].min() < 3.5, merged[:, 0].min()
-    np.testing.assert_allclose(merged, torso_path(False), atol=1e-3)
+    # one box per wall cell with MJX's and Brax's own contacts: the same walls, the same contacts
+    np.testing.assert_allclose(merged, torso_path(False, fast=False), atol=1e-3)
+
+
+def test_sphere_box_contact_is_mjxs():
+    """``ant_contacts.sphere_box_contact`` gives MJX's sphere-convex contact (distance, point,
+    normal) for spheres around a rotated box, touching, separated and with the centre inside;
+    where MJX reports a separated pair (distance 1.0) ours is >= 0, so neither acts."""
+    import jax
+    import jax.numpy as jnp
+    from mujoco.mjx._src import collision_convex, mesh
+    from mujoco.mjx._src.collision_types import GeomInfo
+
+    from ucgr.envs.ant_contacts import sphere_box_contact
+
+    rng = np.random.default_rng(0)
+    half = jnp.array([2.0, 6.0, 1.0])
+    ang = 0.3
+    mat = jnp.array([[np.cos(ang), -np.sin(ang), 0], [np.sin(ang), np.cos(ang), 0], [0, 0, 1.0]])
+    pos = jnp.array([1.0, -2.0, 1.0])
+    local = rng.uniform(-1.3, 1.3, (4000, 3)) * np.asarray(half)
+    centres = jnp.asarray(local) @ mat.T + pos
+    radii = jnp.asarray(rng.choice([0.08, 0.25], 4000))
+    box = mesh.box(GeomInfo(pos[None], mat[None], half[None]))       # batched, as MJX calls it
+    box = box.replace(pos=pos, mat=mat, size=half, vert=box.vert[0], face=box.face[0])
+
+    def theirs(c, r):
+        return collision_convex._sphere_convex(GeomInfo(c, jnp.eye(3), jnp.array([r, 0.0, 0.0])), box)
+
+    d_t, p_t, n_t = jax.vmap(theirs)(centres, radii)
+    d_o, p_o, n_o = jax.vmap(lambda c, r: sphere_box_contact(c, r, pos, mat, half))(centres, radii)
+    d_t, p_t, n_t, d_o, p_o, n_o = map(np.asarray, (d_t, p_t, n_t, d_o, p_o, n_o))
+    touching = d_t < 0
+    assert touching.sum() > 500 and (~touching).sum() > 500
+    np.testing.assert_array_equal(d_o < 0, touching)
+    np.testing.assert_allclose(d_o[touching], d_t[touching], atol=1e-4)
+    np.testing.assert_allclose(p_o[touching], p_t[touching], atol=1e-4)
+    np.testing.assert_allclose(n_o[touching], n_t[touching], atol=1e-4)

@@ -40,6 +40,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ucgr.envs import ant_contacts
 from ucgr.envs.base import Task
 from ucgr.envs.layouts import Layout
 from ucgr.envs.maze_goals import maze_goal_spaces
@@ -178,12 +179,15 @@ def make_ant_maze(
     pipeline: str = "spring",
     name: Optional[str] = None,
     merge_walls: bool = True,
+    fast_contacts: bool = True,
 ) -> Task:
-    """The ant task on ``layout``; see the module docstring."""
+    """The ant task on ``layout``; see the module docstring. ``fast_contacts`` (spring only): the
+    same wall contacts computed for less (``ucgr.envs.ant_contacts``); off, MJX's and Brax's own."""
     if goal not in GOAL_SPACES:
         raise ValueError(f"ant maze goal space must be one of {GOAL_SPACES}, got {goal!r}")
     episode_length = int(episode_length or EPISODE_LENGTH)
     sys, pipe, n_frames = load_system(layout, pipeline, merge_walls)
+    substep = ant_contacts.stepper(sys, pipe, fast=fast_contacts and pipeline == "spring")
     init_q = jnp.asarray(sys.init_q, jnp.float32)                 # standing pose at the origin
     si, sj = layout.start
     start_xy = np.array(layout.cell_center(si, sj, CELL), np.float32)
@@ -204,7 +208,7 @@ def make_ant_maze(
         a = jnp.clip(jnp.asarray(action, jnp.float32), -1.0, 1.0)
 
         def frame(ps, _):
-            return pipe.step(sys, ps, a), None
+            return substep(ps, a), None
 
         ps = jax.lax.scan(frame, state.pipeline_state, None, length=n_frames)[0]
         obs = observe(ps)
