@@ -95,12 +95,12 @@ def _cases(cfg: Config, rounds: int, seeds: Sequence[int], parts: bool):
 
 def _paper_text(cfg: Config) -> str:
     """Whether ``cfg``'s (resolved) ratio is the paper's, and if not the flag that gives it."""
-    from ucgr.config import PAPER_STEPS_PER_UPDATE
+    from ucgr.config import PAPER_STEPS_PER_UPDATE, paper_updates_per_round
 
     if cfg.steps_per_round / cfg.updates_per_round == PAPER_STEPS_PER_UPDATE:
         return "the paper's ratio (JaxGCRL's)"
     return (f"the paper's 1 per {PAPER_STEPS_PER_UPDATE} is --updates-per-round "
-            f"{max(1, cfg.steps_per_round // PAPER_STEPS_PER_UPDATE)}")
+            f"{paper_updates_per_round(cfg.steps_per_round)}")
 
 
 def peak_memory() -> dict:

@@ -29,6 +29,11 @@ def _s(default, help, *, lo=None, hi=None, lo_open=False, choices=None, cli=True
     return field(default=default, metadata=meta)
 
 
+def _per_family(name: str) -> str:
+    """'pointmaze 256, antmaze 256, navix 64': each family's default of a TaskSpec field (help texts)."""
+    return ", ".join(f"{fam} {getattr(spec, name)}" for fam, spec in _tasks.families().items())
+
+
 @dataclass(frozen=True)
 class Config:
     # --- task -------------------------------------------------------------------------------
@@ -44,11 +49,11 @@ class Config:
     method: str = _s("ucgr", "goal-selection strategy", choices=METHODS)
     steps: int = _s(1_000_000, "total environment steps (all parallel envs together)", lo=1)
     seed: int = _s(0, "random seed", lo=0)
-    num_envs: Optional[int] = _s(None, "parallel training environments (default: pointmaze 256, antmaze 256, "
-                                 "navix 64)", lo=1)
+    num_envs: Optional[int] = _s(None, f"parallel training environments (default: {_per_family('num_envs')})",
+                                 lo=1)
     unroll_length: int = _s(16, "environment steps per env between rounds of updates", lo=1)
-    updates_per_round: Optional[int] = _s(None, "updates per round of num_envs x unroll_length env steps (default: "
-                                          "pointmaze 16, antmaze 256, navix 64)", lo=1)
+    updates_per_round: Optional[int] = _s(None, "updates per round of num_envs x unroll_length env steps "
+                                          f"(default: {_per_family('updates_per_round')})", lo=1)
     prefill_steps: int = _s(25_600, "environment steps of random actions before learning (Alg. 1, line 2)", lo=0)
     buffer_size: int = _s(1_000_000, "replay capacity in transitions (first in, first out)", lo=1)
     num_evals: int = _s(20, "evaluations during training (evenly spaced)", lo=1)
@@ -167,6 +172,11 @@ FAMILY_DEFAULTS = {
 }
 # JaxGCRL's CRL, the paper's backbone: about one update of batch 256 per 16 environment steps.
 PAPER_STEPS_PER_UPDATE = 16
+
+
+def paper_updates_per_round(steps_per_round: int) -> int:
+    """The updates per round that give the paper's ratio for rounds of ``steps_per_round`` env steps."""
+    return max(1, steps_per_round // PAPER_STEPS_PER_UPDATE)
 
 
 def family(env: str) -> str:

@@ -14,6 +14,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from ucgr.config import METHODS  # noqa: E402
 from ucgr import rundir  # noqa: E402
 from ucgr.frames import (_SCORE_LABEL, _draw_walls, _frontier_panel, _has_frontier,  # noqa: E402,F401
                          curriculum_frame, curriculum_gif)
@@ -57,7 +58,7 @@ _LINESTYLES = ("-", "--", ":", "-.")
 def _concerns(key: str, method: str) -> bool:
     """Whether setting ``key`` changes what ``method`` does: ``mega_*`` only MEGA, ``ucgr_*`` only UCGR
     (so a crl run from before a MEGA setting changed is not drawn as a variant of it)."""
-    for m in ("mega", "ucgr"):
+    for m in METHODS:
         if key.startswith(m + "_"):
             return method == m
     return True

@@ -58,10 +58,10 @@ class Suite:
 def _paper_ratio() -> dict:
     """The paper's update ratio (JaxGCRL's CRL: one update per 16 env steps) with JaxGCRL's 256
     environments, for every family (a GPU's sizes, not the CPU defaults)."""
-    from ucgr.config import PAPER_STEPS_PER_UPDATE, Config
+    from ucgr.config import Config, paper_updates_per_round
 
     cfg = Config(num_envs=256)
-    return dict(num_envs=cfg.num_envs, updates_per_round=cfg.steps_per_round // PAPER_STEPS_PER_UPDATE)
+    return dict(num_envs=cfg.num_envs, updates_per_round=paper_updates_per_round(cfg.steps_per_round))
 
 
 # Every method, the baseline first (the order of a suite's cells).
