@@ -162,13 +162,38 @@ def test_q_cutoff_drops_the_least_reachable_fraction_of_each_row():
 
     q = jnp.array([[5.0, 1.0, 3.0, 2.0, 4.0], [0.0, 9.0, 8.0, 7.0, 6.0]])
     cut = np.asarray(q_cut(q, 0.4))
-    assert np.array_equal(np.isinf(cut), [[False, True, False, True, False], [True, False, False, False, True]])
-    assert not np.isinf(np.asarray(q_cut(q, 0.1))).any()     # 0.1 of 5 candidates: none dropped
+    assert np.array_equal(cut, [[False, True, False, True, False], [True, False, False, False, True]])
+    assert not np.asarray(q_cut(q, 0.1)).any()     # 0.1 of 5 candidates: none dropped
     # MEGA never chooses a dropped candidate, even the lowest-density one
+    from ucgr.goals.mega import CUT
+
     pts, outliers = _cluster_and_outliers()
     strat, state, ctx = _mega(pts, num_envs=4, mega_q_cutoff=0.5, mega_candidates=64)
     state = jax.jit(strat.refresh)(state, ctx, jax.random.PRNGKey(1), 0)
-    assert np.isinf(np.asarray(state.scores)).sum(axis=1).tolist() == [32] * 4
+    scores = np.asarray(state.scores)
+    assert (scores > CUT / 2).sum(axis=1).tolist() == [32] * 4
+    chosen = np.argmin(scores, axis=1)
+    assert np.all(scores[np.arange(4), chosen] < CUT / 2)
+
+
+def test_adaptive_cutoff_follows_the_intrinsic_success_rate():
+    """mrl's rule in quantile terms: after 10 or more ended commands, >= 0.7 reached cuts a step less,
+    <= 0.3 a step more (never above the start), in between no change; fewer than 10: wait."""
+    from ucgr.goals.mega import adapt
+
+    seen = jnp.zeros(2)
+    step = lambda cut, ended, reached: [float(x) for x in jax.tree.leaves(
+        adapt(jnp.float32(cut), seen, jnp.array([ended, reached], jnp.float32), 0.1, 0.5))[:1]][0]
+    assert step(0.5, 10, 8) == pytest.approx(0.4)        # easy: farther goals allowed
+    assert step(0.3, 10, 2) == pytest.approx(0.4)        # hard: cut more
+    assert step(0.5, 10, 0) == pytest.approx(0.5)        # never above the start
+    assert step(0.0, 20, 20) == pytest.approx(0.0)       # never below 0
+    assert step(0.3, 10, 5) == pytest.approx(0.3)        # in between
+    assert step(0.3, 9, 9) == pytest.approx(0.3)         # too few episodes yet
+    cut, seen2 = adapt(jnp.float32(0.3), seen, jnp.array([9.0, 9.0]), 0.1, 0.5)
+    assert np.array_equal(np.asarray(seen2), [0, 0])     # the window goes on
+    cut, seen2 = adapt(jnp.float32(0.3), seen, jnp.array([12.0, 1.0]), 0.1, 0.5)
+    assert np.array_equal(np.asarray(seen2), [12, 1])    # a new window starts
 
 
 def test_whole_batch_subset_commands_the_single_argmin_to_every_env():

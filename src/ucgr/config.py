@@ -21,6 +21,7 @@ ENERGIES = ("l2", "dot")
 EVAL_SETS = ("easy", "hard")
 UCGR_CANDIDATES = ("batch", "buffer")
 SA_ENCODERS = ("concat", "heads")
+ON_REACH = ("stay", "explore", "next")
 
 
 def _s(default, help, *, lo=None, hi=None, lo_open=False, choices=None, cli=True):
@@ -92,6 +93,14 @@ class Config:
     actor_logit_cap: Optional[float] = _s(None, "discrete actor: logits capped as cap * tanh(logit / cap) (0: no cap; "
                                           "default: none; discrete: 4)", lo=0.0)
     alpha_init: Optional[float] = _s(None, "initial entropy temperature (default: 1.0; discrete: 0.05)", lo=0.0, lo_open=True)
+    # --- curriculum, common to every method --------------------------------------------------
+    on_reach: str = _s("stay", "once the commanded goal is reached: keep it to the episode's end (stay), add "
+                       "go_explore to the random-action probability per step spent at it (explore: Go-Explore, "
+                       "Pitis et al.), or command the strategy's next proposal at once (next)", choices=ON_REACH)
+    go_explore: float = _s(0.1, "explore: random-action probability added per step at the commanded goal "
+                           "(mrl's go_eexplore)", lo=0.0, hi=1.0)
+    stagger: bool = _s(False, "first episodes of random lengths, so the envs' time limits (and goal choices) are "
+                       "spread over time instead of all at once")
     # --- goal strategies --------------------------------------------------------------------
     ucgr_candidates: str = _s("batch", "ucgr: score the last critic batch's positives, or a fresh buffer sample", choices=UCGR_CANDIDATES)
     ucgr_subset: int = _s(16, "ucgr: candidates each starting environment takes the argmin over (the batch "
@@ -102,7 +111,13 @@ class Config:
     mega_refit_every: Optional[int] = _s(None, "mega: refit the KDE and redraw the candidates every this many rounds "
                                          "(default: once per episode length)", lo=1)
     mega_q_cutoff: Optional[float] = _s(None, "mega: each env drops this fraction of its candidates, those the critic "
-                                        "scores least reachable from the start (default: none)", lo=0.0, hi=1.0)
+                                        "scores least reachable from the start (default: none; with "
+                                        "mega_q_adaptive: the starting fraction)", lo=0.0, hi=1.0)
+    mega_q_adaptive: bool = _s(False, "mega: adapt the cut-off fraction to the intrinsic success rate as Pitis et "
+                               "al.'s code does: every 10 ended episodes, success <= 0.3 cuts a step more, >= 0.7 "
+                               "a step less")
+    mega_q_step: float = _s(0.1, "mega_q_adaptive: change of the cut-off fraction per adaptation", lo=0.0,
+                            lo_open=True, hi=1.0)
     devices: int = _s(1, "local devices to shard environments and batches over (0: all)", lo=0)
     # --- output -----------------------------------------------------------------------------
     run_dir: Optional[str] = _s(None, "output directory (default: runs/<date>-<env>-<method>-s<seed>)")

@@ -46,6 +46,10 @@ class CmdLog(NamedTuple):
     count: jax.Array      # () int32, commands since the last evaluation
     dist_sum: jax.Array   # () sum of |goal_xy - start_xy|
     dist_sq: jax.Array    # () sum of squares
+    ended: jax.Array      # () commands that ended (episode end, or replaced under on_reach=next)
+    ended_reached: jax.Array  # () of those, the ones whose goal was achieved while commanded
+    steps: jax.Array      # () training steps (all envs)
+    at_goal_steps: jax.Array  # () of those, steps on a commanded goal already achieved before the step
 
 
 class Carry(NamedTuple):
@@ -54,6 +58,10 @@ class Carry(NamedTuple):
     t: jax.Array          # (E,) step within the episode
     ep_id: jax.Array      # (E,) episode counter per env
     goal: jax.Array       # (E, D) commanded goal
+    reached: jax.Array    # (E,) bool: the commanded goal was achieved since it was commanded
+    at_goal: jax.Array    # (E,) int32: steps spent at the commanded goal since it was commanded (Go-Explore)
+    commands: jax.Array   # (2,) float32: commands ended and of them reached, over the whole run (MEGA's cut-off)
+    first_found: jax.Array  # (G,) int32: env step at which each evaluation goal was first achieved (-1: not yet)
     buffer: replay.Buffer
     strat: Any            # goal-strategy state (a scored pool)
     key: jax.Array
@@ -91,6 +99,10 @@ class Trainer:
         self.eval_policies = {"": cfg.eval_policy}
         if task.discrete and cfg.eval_policy != "greedy":
             self.eval_policies["_greedy"] = "greedy"
+        # Every evaluation goal, each set's in turn: when was it first achieved in training?
+        self.found_goals = jnp.concatenate([jnp.asarray(task.eval_goals[s], jnp.float32) for s in self.eval_sets])
+        sizes = np.cumsum([0] + [len(task.eval_goals[s]) for s in self.eval_sets])
+        self.found_slices = {s: slice(int(a), int(b)) for s, a, b in zip(self.eval_sets, sizes[:-1], sizes[1:])}
         # Set by the driver when the run is sharded over devices: pins each batch to the device axis.
         self.constrain_batch = lambda batch: batch
 
@@ -124,18 +136,28 @@ class Trainer:
     def _empty_cmd(self):
         z = jnp.zeros((), jnp.float32)
         return CmdLog(jnp.zeros((CMD_LOG, self.task.goal_dim), jnp.float32), jnp.zeros((), jnp.int32),
-                      jnp.zeros((), jnp.int32), z, z)
+                      jnp.zeros((), jnp.int32), z, z, z, z, z, z)
 
     # ------------------------------------------------------------------ acting
     def _rollout(self, c: Carry, pending, key, learning) -> Carry:
         """``unroll_length`` steps of every env; auto-reset at the time limit or termination. Actions
-        are the policy's where ``learning`` (a bool, or a traced one), uniform random where not."""
+        are the policy's where ``learning`` (a bool, or a traced one), uniform random where not.
+
+        An env takes ``pending`` (its next commanded goal) when its episode restarts, and under
+        ``on_reach=next`` also as soon as it achieves its current goal (once a round: ``pending`` is
+        drawn once a round). Under ``on_reach=explore`` each step spent at the commanded goal adds
+        ``go_explore`` to the env's random-action probability until its next goal (Pitis et al.)."""
         cfg, task = self.cfg, self.task
         E, T = cfg.num_envs, task.episode_length
         v_step, v_reset, v_goal_of = jax.vmap(task.step), jax.vmap(task.reset), jax.vmap(task.goal_of)
+        v_success = jax.vmap(task.success)
+        # success of each env's state against every evaluation goal: (E, G)
+        found_of = jax.vmap(jax.vmap(task.success, in_axes=(None, 0)), in_axes=(0, None))
+        explore = cfg.on_reach == "explore"
+        learn = jnp.asarray(learning, bool)
 
         def step(s, k):
-            env, t, ep_id, goal, visited, cmd = s
+            env, t, ep_id, goal, reached, at_goal, consumed, visited, cmd, first_found, steps = s
             k_act, k_reset, k_eps, k_rand = jax.random.split(k, 4)
             if learning is False:
                 action = self.learner.random_action(k_rand, E)
@@ -144,28 +166,48 @@ class Trainer:
                 # epsilon-uniform behaviour (see Config.explore_eps): a state where the policy has
                 # collapsed still sees every action now and then, so the critic can correct it;
                 # the prefill (learning false) acts at random throughout (Algorithm 1, line 2).
-                if learning is not True or self.cfg.explore_eps > 0:
+                if learning is not True or cfg.explore_eps > 0 or explore:
+                    eps = cfg.explore_eps + (cfg.go_explore * at_goal if explore else 0.0)
                     rand = self.learner.random_action(k_rand, E)
-                    take = (jax.random.uniform(k_eps, (E,)) < self.cfg.explore_eps) | jnp.logical_not(learning)
+                    take = (jax.random.uniform(k_eps, (E,)) < eps) | jnp.logical_not(learning)
                     action = jnp.where(take.reshape((-1,) + (1,) * (action.ndim - 1)), rand, action)
             nxt, terminated = v_step(env, action)
             next_goal = v_goal_of(nxt.obs)
+            at = v_success(nxt.obs, goal).astype(bool)
             t1 = t + 1
             done = terminated | (t1 >= T)
+            # on_reach=next: a reached goal is replaced by this round's proposal at once (the episode goes on)
+            switch = (at & ~consumed & learn & ~done) if cfg.on_reach == "next" else jnp.zeros(E, bool)
+            change = done | switch
             fresh = v_reset(jax.random.split(k_reset, E))
             env2 = jax.tree.map(lambda a, b: jnp.where(done.reshape((-1,) + (1,) * (a.ndim - 1)), a, b), fresh, nxt)
-            goal2 = jnp.where(done[:, None], pending, goal)
+            goal2 = jnp.where(change[:, None], pending, goal)
+            now_reached = reached | at
+            counted = learn.astype(jnp.float32)
+            cmd = self._log_commands(cmd, change, pending)
+            cmd = cmd._replace(
+                ended=cmd.ended + counted * jnp.sum(change),
+                ended_reached=cmd.ended_reached + counted * jnp.sum(change & now_reached),
+                steps=cmd.steps + counted * E,
+                at_goal_steps=cmd.at_goal_steps + counted * jnp.sum(at & reached))
             visited = visited.at[self._cell_index(task.goal_xy(next_goal))].set(True)
-            cmd = self._log_commands(cmd, done, pending)
+            hit = jnp.any(found_of(nxt.obs, self.found_goals), axis=0)
+            first_found = jnp.where((first_found < 0) & hit, steps + E, first_found)
             out = (env.obs, action, next_goal, ep_id)
-            return (env2, jnp.where(done, 0, t1), ep_id + done, goal2, visited, cmd), out
+            s2 = (env2, jnp.where(done, 0, t1), ep_id + done, goal2,
+                  jnp.where(change, False, now_reached), jnp.where(change, 0, at_goal + at),
+                  consumed | switch, visited, cmd, first_found, steps + E)
+            return s2, out
 
         keys = jax.random.split(key, cfg.unroll_length)
-        s0 = (c.env, c.t, c.ep_id, c.goal, c.visited, c.cmd)
-        (env, t, ep_id, goal, visited, cmd), (obs, act, ng, eid) = jax.lax.scan(step, s0, keys)
+        s0 = (c.env, c.t, c.ep_id, c.goal, c.reached, c.at_goal, jnp.zeros(E, bool), c.visited, c.cmd,
+              c.first_found, c.env_steps)
+        (env, t, ep_id, goal, reached, at_goal, _, visited, cmd, first_found, steps), (obs, act, ng, eid) = \
+            jax.lax.scan(step, s0, keys)
         buf = replay.insert(c.buffer, obs, act, ng, eid)
-        return c._replace(env=env, t=t, ep_id=ep_id, goal=goal, buffer=buf, visited=visited, cmd=cmd,
-                          env_steps=c.env_steps + E * cfg.unroll_length)
+        commands = c.commands + jnp.stack([cmd.ended - c.cmd.ended, cmd.ended_reached - c.cmd.ended_reached])
+        return c._replace(env=env, t=t, ep_id=ep_id, goal=goal, reached=reached, at_goal=at_goal, buffer=buf,
+                          visited=visited, cmd=cmd, commands=commands, first_found=first_found, env_steps=steps)
 
     def _log_commands(self, cmd: CmdLog, done, pending):
         xy = self.task.goal_xy(pending)
@@ -173,9 +215,9 @@ class Trainer:
         slot = jnp.where(done, (cmd.ptr + jnp.cumsum(done) - 1) % CMD_LOG, CMD_LOG)
         goals = cmd.goals.at[slot].set(pending, mode="drop")
         n = jnp.sum(done)
-        return CmdLog(goals, (cmd.ptr + n) % CMD_LOG, cmd.count + n,
-                      cmd.dist_sum + jnp.sum(jnp.where(done, dist, 0.0)),
-                      cmd.dist_sq + jnp.sum(jnp.where(done, dist ** 2, 0.0)))
+        return cmd._replace(goals=goals, ptr=(cmd.ptr + n) % CMD_LOG, count=cmd.count + n,
+                            dist_sum=cmd.dist_sum + jnp.sum(jnp.where(done, dist, 0.0)),
+                            dist_sq=cmd.dist_sq + jnp.sum(jnp.where(done, dist ** 2, 0.0)))
 
     # ------------------------------------------------------------------ pieces
     def fresh(self, key) -> Carry:
@@ -185,10 +227,17 @@ class Trainer:
         env = jax.vmap(task.reset)(jax.random.split(k_env, cfg.num_envs))
         start_goals = jax.vmap(task.goal_of)(env.obs)
         strat = self.strategy.init(k_strat, start_goals)
+        E = cfg.num_envs
+        # stagger: each env's first episode starts part-way through its time limit, so the envs reach
+        # their time limits (and take new goals) spread over the episode instead of all at once
+        t0 = (jax.random.randint(jax.random.fold_in(k_env, 1), (E,), 0, task.episode_length) if cfg.stagger
+              else jnp.zeros(E, jnp.int32))
         return Carry(
             learner=self.learner.init(k_learn), env=env,
-            t=jnp.zeros(cfg.num_envs, jnp.int32), ep_id=jnp.zeros(cfg.num_envs, jnp.int32),
-            goal=start_goals,
+            t=t0, ep_id=jnp.zeros(E, jnp.int32),
+            goal=start_goals, reached=jnp.zeros(E, bool), at_goal=jnp.zeros(E, jnp.int32),
+            commands=jnp.zeros(2, jnp.float32),
+            first_found=jnp.full(self.found_goals.shape[0], -1, jnp.int32),
             buffer=replay.init(self.cap, cfg.num_envs, task.obs_dim, task.goal_dim, task.action_dim, task.discrete,
                                task.obs_levels, task.goal_levels),
             strat=strat, key=k_run, env_steps=jnp.zeros((), jnp.int32),
@@ -207,7 +256,9 @@ class Trainer:
         key, k_warm, k_sel = jax.random.split(c.key, 3)
         strat = self.strategy.warm(c.strat, c.buffer, c.learner, k_warm)
         goal = self.strategy.propose(strat, k_sel, cfg.num_envs)
-        return c._replace(key=key, strat=strat, goal=goal, cmd=self._empty_cmd())
+        E = cfg.num_envs
+        return c._replace(key=key, strat=strat, goal=goal, cmd=self._empty_cmd(), reached=jnp.zeros(E, bool),
+                          at_goal=jnp.zeros(E, jnp.int32))
 
     def init(self, key) -> Carry:
         """Fresh learner, envs and buffer, then the random-policy prefill (one seed; see init_seeds)."""
@@ -236,7 +287,7 @@ class Trainer:
             learner, (metrics, batches, sides) = jax.lax.scan(update, c.learner,
                                                               jax.random.split(k_upd, cfg.updates_per_round))
             last = lambda tree: jax.tree.map(lambda x: x[-1], tree)
-            ctx = goals_base.RefreshContext(learner, c.buffer, last(batches), last(sides))
+            ctx = goals_base.RefreshContext(learner, c.buffer, last(batches), last(sides), c.commands)
             strat = self.strategy.refresh(c.strat, ctx, k_ref, round_index)
             stats = {k: c.stats[k] + jnp.sum(metrics[k]) for k in metrics}
             stats["n"] = c.stats["n"] + cfg.updates_per_round
@@ -297,12 +348,29 @@ class Trainer:
         metrics["curriculum/score_visits_corr"] = frontier["corr"]
         mask = jnp.asarray(self.goal_cell_mask)
         metrics["curriculum/coverage"] = jnp.sum(c.visited & mask) / jnp.maximum(jnp.sum(mask), 1)
+        # Exploration or learning? How often commanded goals are reached, how much of training is spent
+        # standing on one already reached, and whether the evaluation goals were ever found in training.
+        metrics["curriculum/commanded_reached"] = c.cmd.ended_reached / jnp.maximum(c.cmd.ended, 1.0)
+        metrics["curriculum/at_goal_share"] = c.cmd.at_goal_steps / jnp.maximum(c.cmd.steps, 1.0)
+        states = replay.sample_obs(c.buffer, jax.random.fold_in(k_pic, 2), PICTURE_ACHIEVED)
+        for s, sl in self.found_slices.items():
+            at_eval = jax.vmap(jax.vmap(task.success, in_axes=(None, 0)), in_axes=(0, None))(states, self.found_goals[sl])
+            metrics[f"curriculum/eval_goal_found_{s}"] = jnp.mean(jnp.any(at_eval, axis=1).astype(jnp.float32))
+            metrics[f"curriculum/eval_goals_ever_{s}"] = jnp.mean((c.first_found[sl] >= 0).astype(jnp.float32))
+        if one_set:
+            for k in ("eval_goal_found", "eval_goals_ever"):
+                metrics[f"curriculum/{k}_hard"] = metrics[f"curriculum/{k}_easy"]
         metrics["env_steps"] = c.env_steps
         picture = {**self._picture(c, achieved), "distinct": distinct, "top_share": top,
+                   "commanded_reached": metrics["curriculum/commanded_reached"],
+                   "at_goal_share": metrics["curriculum/at_goal_share"],
+                   "eval_goal_found": metrics["curriculum/eval_goal_found_easy"],
                    "cand_scores": frontier["scores"], "cand_visits": frontier["visits"],
                    "frontier_corr": frontier["corr"]}
+        z = jnp.zeros((), jnp.float32)
         c = c._replace(key=key, stats=self._zero_stats(),
-                       cmd=c.cmd._replace(count=jnp.zeros((), jnp.int32), dist_sum=jnp.zeros(()), dist_sq=jnp.zeros(())))
+                       cmd=c.cmd._replace(count=jnp.zeros((), jnp.int32), dist_sum=z, dist_sq=z, ended=z,
+                                          ended_reached=z, steps=z, at_goal_steps=z))
         return c, metrics, picture
 
     def _eval_policy(self, c: Carry, kind: str):

@@ -330,10 +330,19 @@ def _run(cfg, seeds, progress, run_dir, resume, stop) -> RunResult:
     summary = {"wall_time": result.wall_time, "time_to_first_update": result.compile_time,
                "env_steps": result.env_steps, "steps_per_sec": sps, "seeds": seeds,
                "env_steps_per_update": resolved["env_steps_per_update"],
-               "final": {k: v for k, v in result.rows[-1].items() if "/" in k}}
+               "final": {k: v for k, v in result.rows[-1].items() if "/" in k},
+               "eval_goal_first_found": _first_found(trainer, carry, seeds)}
     with _no_space("summary.json", out, None, out, ckdir, done_evals):
         (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     return result
+
+
+def _first_found(trainer, carry, seeds) -> dict:
+    """Per evaluation set and seed, the env step at which each of its goals was first achieved in
+    training (None: never), from the carry's record."""
+    found = np.asarray(jax.device_get(carry.first_found))
+    return {name: {str(s): [int(v) if v >= 0 else None for v in found[i, sl]] for i, s in enumerate(seeds)}
+            for name, sl in trainer.found_slices.items()}
 
 
 _changed_settings = changed_settings   # old name

@@ -133,9 +133,20 @@ def sample(buf: Buffer, key, batch_size: int, gamma: float) -> Batch:
                  goal=_decode(buf.next_goal[pg, env], buf.goal_levels))
 
 
-def sample_goals(buf: Buffer, key, n: int):
-    """n achieved goals drawn uniformly from the buffer (with replacement)."""
+def _uniform(buf: Buffer, key, n: int):
     k_env, k_t = jax.random.split(key)
     env = jax.random.randint(k_env, (n,), 0, buf.obs.shape[1])
     t = jax.random.randint(k_t, (n,), 0, buf.count)
-    return _decode(buf.next_goal[_physical(buf, t), env], buf.goal_levels)
+    return _physical(buf, t), env
+
+
+def sample_goals(buf: Buffer, key, n: int):
+    """n achieved goals drawn uniformly from the buffer (with replacement)."""
+    p, env = _uniform(buf, key, n)
+    return _decode(buf.next_goal[p, env], buf.goal_levels)
+
+
+def sample_obs(buf: Buffer, key, n: int):
+    """n stored observations drawn uniformly from the buffer (with replacement)."""
+    p, env = _uniform(buf, key, n)
+    return _decode(buf.obs[p, env], buf.obs_levels)

@@ -28,6 +28,7 @@ class RefreshContext(NamedTuple):
     buffer: Any         # the replay buffer
     batch: Any          # the last critic batch (obs, action, goal)
     side: dict          # that batch's column_lse (K,) and sa_repr (K, d)
+    commands: Any = None  # (2,) commands ended and of them reached, over the run (MEGA's adaptive cut-off)
 
 
 class GoalStrategy(NamedTuple):

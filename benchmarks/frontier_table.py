@@ -1,0 +1,79 @@
+"""The frontier table of docs/results.md from committed run folders (metrics.csv, config.json).
+
+    python benchmarks/frontier_table.py docs/figures/frontier-doorkey docs/figures/frontier-critic ...
+
+One row per run folder (a sweep cell: its seeds together): the settings that differ between the
+rows, final success (mean ± std over seeds), how many seeds reached 0.5, the mean env steps to a
+first evaluation at 0.5 (over the seeds that got there), and the frontier diagnostics at the last
+evaluation, averaged over seeds: at_goal_share, commanded_reached, eval_goal_found (share of
+buffer states at the evaluation goal), the seeds that ever achieved the evaluation goal, MinLSE's
+/ the KDE's score_visits_corr and the commanded goals' mean distance from the start.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+SETTINGS = ("on_reach", "stagger", "infonce", "gamma", "mega_q_adaptive")
+RESOLVED = {"infonce": "symmetric", "gamma": 0.9}   # the discrete defaults where config.json says null
+
+
+def _rows(cell: Path):
+    with open(cell / "metrics.csv") as f:
+        return [{k: (float(v) if v not in ("", "nan") else float("nan")) for k, v in r.items()}
+                for r in csv.DictReader(f)]
+
+
+def cell_line(cell: Path, threshold: float = 0.5) -> dict:
+    cfg = json.loads((cell / "config.json").read_text())
+    settings = cfg.get("settings", cfg)
+    rows = _rows(cell)
+    seeds = sorted({int(r["seed"]) for r in rows})
+    last = max(r["eval"] for r in rows)
+    fin = [r for r in rows if r["eval"] == last]
+    succ = np.array([r["easy/success"] for r in fin])
+    first = []
+    for s in seeds:
+        hit = [r["env_steps"] for r in rows if int(r["seed"]) == s and r["easy/success"] >= threshold]
+        if hit:
+            first.append(min(hit))
+    mean = lambda k: float(np.nanmean([r.get(k, np.nan) for r in fin]))
+    ever = sum(r.get("curriculum/eval_goals_ever_easy", 0.0) > 0 for r in fin)
+    out = {"task": settings["env"].replace("navix-", ""), "method": settings["method"]}
+    for k in SETTINGS:
+        v = settings.get(k)
+        out[k] = RESOLVED.get(k) if v is None else v
+    out.update({
+        "seeds": len(seeds), "steps": int(fin[0]["env_steps"]),
+        "success": f"{succ.mean():.2f} ± {succ.std():.2f}",
+        f"≥{threshold}": f"{int((succ >= threshold).sum())}/{len(seeds)}",
+        "steps to 0.5": f"{np.mean(first) / 1e3:.0f}k ({len(first)})" if first else "—",
+        "at_goal": f"{mean('curriculum/at_goal_share'):.2f}",
+        "reached": f"{mean('curriculum/commanded_reached'):.2f}",
+        "goal_found": f"{mean('curriculum/eval_goal_found_easy'):.3f}",
+        "found ever": f"{ever}/{len(seeds)}",
+        "corr": f"{mean('curriculum/score_visits_corr'):+.2f}",
+        "cmd dist": f"{mean('curriculum/goal_dist_mean'):.1f}",
+    })
+    return out
+
+
+def table(folders) -> str:
+    cells = sorted(p.parent for f in folders for p in Path(f).glob("*/metrics.csv"))
+    lines = [cell_line(c) for c in cells]
+    if not lines:
+        return ""
+    # settings every row shares are left out
+    keys = [k for k in lines[0] if k not in SETTINGS or len({str(line[k]) for line in lines}) > 1]
+    md = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
+    md += ["| " + " | ".join(str(line[k]) for k in keys) + " |" for line in lines]
+    return "\n".join(md)
+
+
+if __name__ == "__main__":
+    print(table(sys.argv[1:]))
