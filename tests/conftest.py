@@ -22,6 +22,8 @@ from ucgr.cache import enable_compilation_cache, fast_compile_vars  # noqa: E402
 os.environ.update(fast_compile_vars())
 enable_compilation_cache()
 
+import signal  # noqa: E402
+
 import pytest  # noqa: E402
 
 from ucgr.config import Config  # noqa: E402
@@ -45,3 +47,15 @@ def tiny_cfg():
                   batch_size=32, hidden=32, layers=2, repr_dim=16, prefill_steps=256, buffer_size=4096,
                   num_evals=2, eval_episodes=8, steps=256 + 2 * 2 * 128, mega_kde_samples=64,
                   mega_candidates=8, ucgr_subset=4)
+
+
+@pytest.fixture(autouse=True)
+def _sigint_as_at_a_terminal():
+    """SIGINT handled as at a terminal (KeyboardInterrupt), also where the suite was started as a
+    background job, which inherits SIGINT ignored: the interrupt tests need the run to see it."""
+    old = signal.getsignal(signal.SIGINT)
+    if old == signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, old)
+

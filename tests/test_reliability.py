@@ -128,11 +128,17 @@ def test_resume_is_bit_exact(tiny_cfg, tmp_path):
     assert _rows(tmp_path / "whole") == _rows(part)
 
 
+def default_sigint():
+    """A child that sees SIGINT as at a terminal, also when the suite runs as a background job (which
+    starts its children with SIGINT ignored, and a run keeps an ignored signal ignored)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_signal_between_evaluations_then_resume_equals_the_run_in_one_go(sig, reference, tmp_path, capsys):
     d = tmp_path / "run"
     p = subprocess.Popen([sys.executable, "-m", "ucgr.cli", "train", "--quiet", *SIG_ARGS, "--run-dir", str(d)],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=default_sigint)
     _wait(lambda: _whole_rows(d) >= 1, p, "the first metrics row")
     assert p.poll() is None
     p.send_signal(sig)
