@@ -346,3 +346,30 @@ def test_compact_features_code_what_changes_along_the_doorkey_solution():
     door = f[:, -3:].argmax(1)            # 0 open, 1 closed, 2 locked
     toggled = DOORKEY_SOLUTION.index(TOGGLE)
     assert set(door[:toggled]) == {2} and set(door[toggled:]) == {0}
+
+
+def test_layout_seed_builds_another_layout_and_is_refused_where_it_does_not_apply(tmp_path):
+    from ucgr.config import validate
+    from ucgr.loop import make_train
+
+    base = make_train(Config(env="navix-doorkey")).task
+    other = make_train(Config(env="navix-doorkey", layout_seed=3)).task
+    assert base.layout.grid != other.layout.grid
+    assert other.layout.name.endswith("seed3")
+    assert envs.make("navix-doorkey", layout_seed=3).layout.grid == other.layout.grid
+    with pytest.raises(ConfigError, match="only for Navix"):
+        validate(Config(env="pointmaze-u", layout_seed=1))
+    with pytest.raises(ConfigError, match="layout_seed must be >= 0"):
+        validate(Config(env="navix-doorkey", layout_seed=-1))
+
+
+def test_layout_seed_whose_start_is_the_goal_is_a_clear_error(monkeypatch):
+    from ucgr import tasks
+    from ucgr.envs import navix as navix_pkg
+
+    def coincide(name, **kw):
+        raise ValueError(f"{name} with layout_seed={kw['layout_seed']}: start and goal coincide; use another layout_seed")
+
+    monkeypatch.setattr(navix_pkg, "make_navix", coincide)
+    with pytest.raises(ConfigError, match="start and goal coincide"):
+        tasks.build("navix-empty", layout_seed=7)

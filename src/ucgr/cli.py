@@ -225,6 +225,7 @@ def envs():
         fams = sorted({s.family for s in tasks.specs() if not s.listed})
         label = "other Navix sizes" if fams == ["navix"] else "other tasks"
         click.echo(f"{label}: " + ", ".join(others))
+    click.echo("Navix: one fixed layout per task, Navix's reset from PRNGKey(0); --layout-seed N draws another")
     from ucgr.config import Config, ratio_text, resolve
 
     click.echo("default update ratio per family (--updates-per-round; the paper: 1 update per 16 env steps):")

@@ -46,6 +46,7 @@ class Config:
     navix_obs: str = _s("compact", "Navix network input: what changes in the fixed layout, one-hot (compact); "
                         "every cell one-hot (onehot; +player: and the player's cell); the raw grid (scaled)", choices=NAVIX_OBS)
     pipeline: str = _s("spring", "antmaze: Brax physics pipeline", choices=ANT_PIPELINES)
+    layout_seed: int = _s(0, "Navix: the one fixed layout, the one Navix's reset draws from PRNGKey(N)", lo=0)
     # --- run --------------------------------------------------------------------------------
     method: str = _s("ucgr", "goal-selection strategy", choices=METHODS)
     steps: int = _s(1_000_000, "total environment steps (all parallel envs together)", lo=1)
@@ -334,7 +335,7 @@ def validate(cfg: Config) -> Config:
     if cfg.mega_q_cutoff is not None and int(cfg.mega_q_cutoff * cfg.mega_candidates) >= cfg.mega_candidates:
         raise ConfigError(f"mega_q_cutoff ({cfg.mega_q_cutoff}) would drop all {cfg.mega_candidates} candidates")
     # The task itself (name, goal space, maze file) is checked by the registry, also without compiling.
-    _tasks.check(cfg.env, cfg.goal, cfg.maze, cfg.sa_encoder, cfg.eval_policy)
+    _tasks.check(cfg.env, cfg.goal, cfg.maze, cfg.sa_encoder, cfg.eval_policy, cfg.layout_seed)
     return cfg
 
 

@@ -158,7 +158,7 @@ def distance_unit(env: str) -> str:
 
 
 def check(env: str, goal: str, maze: Optional[str] = None, sa_encoder: Optional[str] = None,
-          eval_policy: Optional[str] = None) -> TaskSpec:
+          eval_policy: Optional[str] = None, layout_seed: int = 0) -> TaskSpec:
     """Raise ConfigError if the task, its goal space or its maze file is unusable (nothing is built)."""
     spec = get(env)
     if goal not in spec.goal_spaces:
@@ -177,6 +177,8 @@ def check(env: str, goal: str, maze: Optional[str] = None, sa_encoder: Optional[
     elif maze:
         own = [s.name for s in _REGISTRY.values() if s.needs_maze]
         raise ConfigError(f"--maze is only for {', '.join(own)} (got env {env})")
+    if layout_seed and spec.family != "navix":
+        raise ConfigError(f"--layout-seed is only for Navix tasks ({env} has one layout; a maze of your own: --maze)")
     if spec.packages_family:
         from ucgr.deps import check_family
 
@@ -190,11 +192,11 @@ def check(env: str, goal: str, maze: Optional[str] = None, sa_encoder: Optional[
 
 
 def build(name: str, goal: str = "substate", *, maze: Optional[str] = None, success_radius: float = 0.25,
-          episode_length: int = 0, navix_obs: str = "compact", pipeline: str = "spring"):
+          episode_length: int = 0, navix_obs: str = "compact", pipeline: str = "spring", layout_seed: int = 0):
     """Build task ``name`` (checked first). ``episode_length=0`` keeps the task's own default."""
-    spec = check(name, goal, maze)
+    spec = check(name, goal, maze, layout_seed=layout_seed)
     return spec.build(spec, goal, maze=maze, success_radius=success_radius, episode_length=episode_length or None,
-                      navix_obs=navix_obs, pipeline=pipeline)
+                      navix_obs=navix_obs, pipeline=pipeline, layout_seed=layout_seed)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -251,10 +253,14 @@ def _ant_episode_length():
     return EPISODE_LENGTH
 
 
-def _navix_build(spec, goal, *, episode_length=None, navix_obs="compact", **_):
+def _navix_build(spec, goal, *, episode_length=None, navix_obs="compact", layout_seed=0, **_):
     from ucgr.envs.navix import make_navix
 
-    return make_navix(spec.name, goal=goal, episode_length=episode_length, obs_coding=navix_obs)
+    try:
+        return make_navix(spec.name, goal=goal, episode_length=episode_length, obs_coding=navix_obs,
+                          layout_seed=layout_seed)
+    except ValueError as e:   # e.g. a layout whose start and goal coincide
+        raise ConfigError(str(e)) from None
 
 
 def _navix_episode_length(name):
