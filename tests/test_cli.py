@@ -52,7 +52,9 @@ BAD = [
     (["train", "--infonce", "backward"], "'forward', 'symmetric'"),
     (["train", "--actor-logit-cap", "-1"], "actor_logit_cap must be >= 0"),
     (["train", "--env", "navix-empty", "--navix-obs", "pixels"], "'onehot', 'onehot+player', 'compact', 'scaled'"),
-    (["train", "--gamma", "1.0"], "gamma must be < 1"),
+    (["train", "--on-reach", "leave"], "'stay', 'explore', 'next'"),
+    (["train", "--go-explore", "1.5"], "go_explore must be <= 1"),
+    (["train", "--layout-seed", "2"], "only for Navix"),
     (["train", "--bogus-flag", "1"], "No such option"),
     (["train", "--config", "/nonexistent.toml"], "config file not found"),
     (["curriculum", "/nonexistent-run"], "no curriculum frames"),
@@ -128,10 +130,15 @@ def test_config_file_and_flags_merge(tmp_path, monkeypatch):
 
 
 def test_envs_lists_every_task():
+    from ucgr import tasks
+
     out = subprocess.run([sys.executable, "-m", "ucgr.cli", "envs"], capture_output=True, text=True, check=True).stdout
-    for name in ("pointmaze-u", "pointmaze-big", "pointmaze-hardest", "pointmaze-custom"):
-        assert name in out
-    assert "hard (26 goals)" in out
+    lines = out.splitlines()
+    listed = tasks.specs(listed_only=True)
+    assert len(listed) >= 12    # 3 point mazes and your own, 3 ant mazes, 5 Navix tasks
+    for spec in listed:
+        assert any(line.split()[0] == spec.name for line in lines), spec.name
+    assert "hard (26 goals)" in next(line for line in lines if line.startswith("pointmaze-hardest "))
 
 
 def test_help_lists_settings_with_defaults():

@@ -153,13 +153,22 @@ def test_goal_diversity_of_scripted_commands():
 
 
 def test_curriculum_diversity_of_a_run(tiny_cfg):
-    """crl on pointmaze-u commands goals from its 6-cell easy set: at most 6 distinct, the most common
-    at least a sixth of the commands (8-step episodes, so that episodes start in every interval)."""
+    """crl on pointmaze-u commands goals uniformly from its 6-cell easy set (8-step episodes, so that
+    episodes start in every interval): every logged command is one of the 6, the metrics count the
+    distinct ones of the log exactly, and the log's most common goal has the share reported."""
     trainer = make_train(tiny_cfg.replace(episode_length=8))
-    _, metrics = jax.jit(trainer.train)(jax.random.PRNGKey(0))
+    c, metrics = jax.jit(trainer.train)(jax.random.PRNGKey(0))
     distinct = np.asarray(metrics["curriculum/distinct_goals"])
     top = np.asarray(metrics["curriculum/top_goal_share"])
-    assert np.all((distinct >= 1) & (distinct <= 6)) and np.all(top >= 1 / 6 - 1e-6) and np.all(top <= 1)
+    # the last interval's commands, from the carry's ring (the evaluation resets only the count)
+    n = int(np.asarray(metrics["curriculum/goals_commanded"])[-1])
+    assert n >= 16
+    ring = np.asarray(c.cmd.goals)[(int(c.cmd.ptr) - 1 - np.arange(n)) % len(c.cmd.goals)]
+    easy = np.asarray(trainer.task.eval_goals["easy"])
+    assert all(any(np.array_equal(g, e) for e in easy) for g in ring)
+    _, counts = np.unique(ring, axis=0, return_counts=True)
+    assert distinct[-1] == len(counts) >= 2
+    assert top[-1] == pytest.approx(counts.max() / n)
 
 
 def test_a_run_whose_checkpoints_cannot_fit_on_disk_is_refused_before_compiling(tiny_cfg, tmp_path, monkeypatch):
