@@ -124,6 +124,8 @@ class Config:
     run_dir: Optional[str] = _s(None, "output directory (default: runs/<date>-<env>-<method>-s<seed>)")
     checkpoint_every: int = _s(1, "write a checkpoint every this many evaluations", lo=1)
     keep_checkpoints: int = _s(2, "checkpoints kept (oldest removed first)", lo=1)
+    log: str = _s("none", "live view beside the metrics files: TensorBoard event files in RUN_DIR/tensorboard "
+                  "(scalars over env steps, curriculum frames as images)", choices=("none", "tensorboard"))
 
     # ---------------------------------------------------------------------------------------
     def replace(self, **kw) -> "Config":

@@ -64,11 +64,12 @@ def curriculum_frame(trainer, picture: dict, path: Path, index: int):
     # background keeps the white "achieved" dots visible there.
     diversity = (f": {int(picture['distinct'])} distinct goals, top {100 * float(picture['top_share']):.0f}%"
                  if "distinct" in picture else "")
-    reach = (f"\ncommanded reached {100 * float(picture['commanded_reached']):.0f}%, at a reached goal "
-             f"{100 * float(picture['at_goal_share']):.0f}% of steps, buffer at the evaluation goal "
+    # commands reached; steps on a goal already reached; buffer states at an evaluation goal
+    reach = (f"\nreached {100 * float(picture['commanded_reached']):.0f}%, parked "
+             f"{100 * float(picture['at_goal_share']):.0f}%, at eval goal "
              f"{100 * float(picture['eval_goal_found']):.1f}%" if "at_goal_share" in picture else "")
-    ax.set_title(f"{task.name} {cfg.method}, evaluation {index}{diversity}{reach}", fontsize=8 if not reach else 7,
-                 pad=20)
+    ax.set_title(f"{task.name} {cfg.method}, evaluation {index}{diversity}{reach}", fontsize=7 if reach else 8,
+                 pad=20 + 8 * bool(reach))
     ax.legend(loc="lower left", fontsize=6, facecolor="0.6", framealpha=0.9, markerscale=1.5,
               bbox_to_anchor=(0, 1.02, 1, 0.2), ncol=3, mode="expand")
     fig.tight_layout()

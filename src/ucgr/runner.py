@@ -205,6 +205,9 @@ def _run(cfg, seeds, progress, run_dir, resume, stop) -> RunResult:
         # earlier run's checkpoint.
         raise ConfigError(f"the run directory {out} holds an earlier run (metrics rows or checkpoints); continue it "
                           f"with ucgr train --resume {out}, or choose another --run-dir")
+    from ucgr import loggers
+
+    loggers.check(cfg.log)
     trainer = make_train(cfg)
     resolved = resolved_summary(trainer.cfg)
     done_evals = lambda: len({r["eval"] for r in writer.read()})
@@ -269,6 +272,7 @@ def _run(cfg, seeds, progress, run_dir, resume, stop) -> RunResult:
     if resume:
         bar.write(f"resumed from {found.name}: evaluation {e0}, chunk {q0}")
     first_update, train_time, trained_steps, sps = None, 0.0, 0, float("nan")
+    live = loggers.make(cfg.log, out, seeds)
     for e in range(e0, cfg.num_evals):
         for q in range(q0 if e == e0 else 0, n_chunks):
             t0 = time.perf_counter()
@@ -314,15 +318,19 @@ def _run(cfg, seeds, progress, run_dir, resume, stop) -> RunResult:
         with _no_space(f"the metrics rows of evaluation {e + 1}", out, need, out, ckdir, done_evals):
             writer.write(rows)
         result.rows.extend(rows)
+        live.rows(rows)
         with _no_space(f"the curriculum frame of evaluation {e + 1}", out / "curriculum", None, out, ckdir,
                        done_evals):
-            _save_picture(trainer, out, e + 1, jax.tree.map(lambda x: x[0], picture))
+            frame = _save_picture(trainer, out, e + 1, jax.tree.map(lambda x: x[0], picture))
+        if frame is not None:
+            live.image("curriculum", frame, steps)
         if (e + 1) % cfg.checkpoint_every == 0 or e + 1 == cfg.num_evals:
             with _no_space(f"checkpoint {ckpt._name(e + 1, 0)}", ckdir, None, out, ckdir, done_evals):
                 ckpt.save(ckdir, carry, e + 1, 0, cfg.keep_checkpoints)
         bar.set_postfix({"sps": f"{sps:,.0f}", "easy": f"{np.mean(metrics['easy/success']):.2f}",
                          "hard": f"{np.mean(metrics['hard/success']):.2f}"}, refresh=True)
     bar.close()
+    live.close()
     result.wall_time = time.perf_counter() - t_start
     result.env_steps = int(np.asarray(carry.env_steps)[0])
     with _no_space("params.msgpack", out, None, out, ckdir, done_evals):
@@ -390,10 +398,13 @@ def load_params(path: Path, learner_state):
 
 
 def _save_picture(trainer, out: Path, index: int, picture):
+    """The curriculum frame of evaluation ``index`` (its path; None for a task without a layout)."""
     if trainer.task.layout is None:
-        return
+        return None
     from ucgr.frames import curriculum_frame
 
     frames = out / "curriculum"
     frames.mkdir(exist_ok=True)
-    curriculum_frame(trainer, picture, frames / f"eval_{index:03d}.png", index)
+    path = frames / f"eval_{index:03d}.png"
+    curriculum_frame(trainer, picture, path, index)
+    return path
