@@ -229,3 +229,17 @@ def test_rank_correlation_matches_scipy_with_ties():
     np.testing.assert_allclose(float(rank_correlation(jnp.asarray(x), jnp.asarray(y))),
                                stats.spearmanr(x, y).statistic, rtol=1e-4)
     assert np.isnan(float(rank_correlation(jnp.zeros(10), jnp.arange(10.0))))
+
+
+def test_mega_does_not_propose_a_taken_goal_again_before_its_next_refit():
+    """An env that took its lowest-density candidate is proposed its next-lowest one (on_reach=next
+    can take several goals between two refits); the other envs' proposals stay."""
+    pts, _ = _cluster_and_outliers()
+    strat, state, ctx = _mega(pts, num_envs=4, mega_candidates=64)
+    state = jax.jit(strat.refresh)(state, ctx, jax.random.PRNGKey(1), 0)
+    first = np.asarray(strat.propose(state, jax.random.PRNGKey(0), 4))
+    after = strat.taken(state, jnp.array([True, False, False, False]))
+    second = np.asarray(strat.propose(after, jax.random.PRNGKey(0), 4))
+    order = np.argsort(np.asarray(state.scores[0]))
+    assert np.array_equal(second[0], np.asarray(state.goals[0, order[1]]))
+    assert np.array_equal(second[1:], first[1:])

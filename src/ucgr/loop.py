@@ -157,7 +157,7 @@ class Trainer:
         learn = jnp.asarray(learning, bool)
 
         def step(s, k):
-            env, t, ep_id, goal, reached, at_goal, consumed, visited, cmd, first_found, steps = s
+            env, t, ep_id, goal, reached, at_goal, consumed, took, visited, cmd, first_found, steps = s
             k_act, k_reset, k_eps, k_rand = jax.random.split(k, 4)
             if learning is False:
                 action = self.learner.random_action(k_rand, E)
@@ -196,18 +196,19 @@ class Trainer:
             out = (env.obs, action, next_goal, ep_id)
             s2 = (env2, jnp.where(done, 0, t1), ep_id + done, goal2,
                   jnp.where(change, False, now_reached), jnp.where(change, 0, at_goal + at),
-                  consumed | switch, visited, cmd, first_found, steps + E)
+                  consumed | switch, took | change, visited, cmd, first_found, steps + E)
             return s2, out
 
         keys = jax.random.split(key, cfg.unroll_length)
-        s0 = (c.env, c.t, c.ep_id, c.goal, c.reached, c.at_goal, jnp.zeros(E, bool), c.visited, c.cmd,
-              c.first_found, c.env_steps)
-        (env, t, ep_id, goal, reached, at_goal, _, visited, cmd, first_found, steps), (obs, act, ng, eid) = \
+        s0 = (c.env, c.t, c.ep_id, c.goal, c.reached, c.at_goal, jnp.zeros(E, bool), jnp.zeros(E, bool), c.visited,
+              c.cmd, c.first_found, c.env_steps)
+        (env, t, ep_id, goal, reached, at_goal, _, took, visited, cmd, first_found, steps), (obs, act, ng, eid) = \
             jax.lax.scan(step, s0, keys)
         buf = replay.insert(c.buffer, obs, act, ng, eid)
         commands = c.commands + jnp.stack([cmd.ended - c.cmd.ended, cmd.ended_reached - c.cmd.ended_reached])
         return c._replace(env=env, t=t, ep_id=ep_id, goal=goal, reached=reached, at_goal=at_goal, buffer=buf,
-                          visited=visited, cmd=cmd, commands=commands, first_found=first_found, env_steps=steps)
+                          visited=visited, cmd=cmd, commands=commands, first_found=first_found, env_steps=steps,
+                          strat=self.strategy.taken(c.strat, took))
 
     def _log_commands(self, cmd: CmdLog, done, pending):
         xy = self.task.goal_xy(pending)

@@ -43,6 +43,9 @@ class GoalStrategy(NamedTuple):
     propose: Callable[..., Any]
     # warm(state, buffer, learner_state, key) -> state, after the prefill
     warm: Callable[..., Any]
+    # taken(state, mask (E,)) -> state, after a round's steps: the envs in ``mask`` took their proposal
+    # (a strategy whose proposals are drawn afresh every round needs nothing here)
+    taken: Callable[..., Any] = lambda state, mask: state
 
 
 def pooled(name, init, refresh, score, subset: int, warm=None) -> GoalStrategy:

@@ -116,7 +116,14 @@ def make(cfg, task, learner) -> GoalStrategy:
         best = jnp.argmin(state.scores, axis=1)
         return jnp.take_along_axis(state.goals, best[:, None, None], axis=1)[:, 0]
 
+    def taken(state, mask):
+        # A goal an env took is not proposed to it again before the next refit: its next proposal is
+        # its next-lowest density (mrl draws fresh candidates at every episode end; with on_reach=next
+        # an env may take several goals between two refits).
+        took = jax.nn.one_hot(jnp.argmin(state.scores, axis=1), c, dtype=bool) & mask[:, None]
+        return state._replace(scores=jnp.where(took, jnp.inf, state.scores))
+
     def score(state, learner_state, goals):
         return kde_lib.log_density(state.kde, goals)
 
-    return GoalStrategy("mega", init, refresh, score, propose=propose, warm=warm)
+    return GoalStrategy("mega", init, refresh, score, propose=propose, warm=warm, taken=taken)
