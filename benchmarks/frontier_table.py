@@ -1,6 +1,8 @@
 """The frontier table of docs/results.md from committed run folders (metrics.csv, config.json).
 
     python benchmarks/frontier_table.py docs/figures/frontier-doorkey docs/figures/frontier-critic ...
+    python benchmarks/frontier_table.py --collect sweeps/onreach-doorkey docs/figures/frontier-doorkey
+    python benchmarks/frontier_table.py --update docs/results.md   # every marked table regenerated
 
 One row per run folder (a sweep cell: its seeds together): the settings that differ between the
 rows, final success (mean ± std over seeds), how many seeds reached 0.5, the mean env steps to a
@@ -42,7 +44,9 @@ def cell_line(cell: Path, threshold: float = 0.5) -> dict:
         hit = [r["env_steps"] for r in rows if int(r["seed"]) == s and r["easy/success"] >= threshold]
         if hit:
             first.append(min(hit))
-    mean = lambda k: float(np.nanmean([r.get(k, np.nan) for r in fin]))
+    def mean(k):
+        v = np.array([r.get(k, np.nan) for r in fin], float)
+        return float(np.mean(v[np.isfinite(v)])) if np.isfinite(v).any() else float("nan")
     ever = sum(r.get("curriculum/eval_goals_ever_easy", 0.0) > 0 for r in fin)
     out = {"task": settings["env"].replace("navix-", ""), "method": settings["method"]}
     for k in SETTINGS:
@@ -57,15 +61,16 @@ def cell_line(cell: Path, threshold: float = 0.5) -> dict:
         "reached": f"{mean('curriculum/commanded_reached'):.2f}",
         "goal_found": f"{mean('curriculum/eval_goal_found_easy'):.3f}",
         "found ever": f"{ever}/{len(seeds)}",
-        "corr": f"{mean('curriculum/score_visits_corr'):+.2f}",
+        "corr": "—" if np.isnan(mean("curriculum/score_visits_corr")) else f"{mean('curriculum/score_visits_corr'):+.2f}",
         "cmd dist": f"{mean('curriculum/goal_dist_mean'):.1f}",
     })
     return out
 
 
 def table(folders) -> str:
-    cells = sorted(p.parent for f in folders for p in Path(f).glob("*/metrics.csv"))
-    lines = [cell_line(c) for c in cells]
+    cells = [p.parent for f in folders for p in sorted(Path(f).glob("*/metrics.csv"))]
+    # by task and method, each in the order of the folders given
+    lines = sorted((cell_line(c) for c in cells), key=lambda line: (line["task"], line["method"]))
     if not lines:
         return ""
     # settings every row shares are left out
@@ -75,5 +80,40 @@ def table(folders) -> str:
     return "\n".join(md)
 
 
+def collect(src, dst):
+    """Copy each finished cell's small files (metrics, config, summary, last curriculum frame) from a
+    sweep folder into ``dst`` (the data the docs' tables and figures are made from)."""
+    import shutil
+
+    for done in sorted(Path(src).glob("*/summary.json")):
+        cell = done.parent
+        out = Path(dst) / cell.name
+        out.mkdir(parents=True, exist_ok=True)
+        for name in ("metrics.csv", "config.json", "summary.json"):
+            shutil.copy2(cell / name, out / name)
+        frames = sorted((cell / "curriculum").glob("eval_*.png"))
+        if frames:
+            shutil.copy2(frames[-1], out / "last_frame.png")
+
+
+MARKED = r"(<!-- table: python benchmarks/frontier_table.py ([^>]*?) -->\n)(.*?)(<!-- end table -->)"
+
+
+def update(page, root=Path(".")):
+    """Regenerate every table of ``page`` between its marker comments (see tests/test_docs.py)."""
+    import re
+
+    page = Path(page)
+    text = re.sub(MARKED, lambda m: m.group(1) + table([root / d for d in m.group(2).split()]) + "\n" + m.group(4),
+                  page.read_text(), flags=re.S)
+    page.write_text(text)
+
+
 if __name__ == "__main__":
-    print(table(sys.argv[1:]))
+    if sys.argv[1:2] == ["--collect"]:
+        collect(sys.argv[2], sys.argv[3])
+    elif sys.argv[1:2] == ["--update"]:
+        for page in sys.argv[2:]:
+            update(page)
+    else:
+        print(table(sys.argv[1:]))

@@ -90,3 +90,21 @@ def test_every_figure_the_docs_show_or_name_is_in_the_repository():
                                  text=True).stdout.split()
         for p in shown:
             assert str(p.relative_to(root)) in tracked, f"{p.relative_to(root)} is not tracked by git"
+
+
+def test_generated_tables_in_the_docs_match_their_data():
+    """Every table between `<!-- table: python benchmarks/frontier_table.py DIRS -->` and
+    `<!-- end table -->` is what that command makes from the committed run folders today."""
+    import importlib.util
+    import re
+
+    spec = importlib.util.spec_from_file_location("frontier_table", ROOT / "benchmarks" / "frontier_table.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    found = 0
+    for page in [ROOT / "README.md"] + sorted((ROOT / "docs").glob("*.md")):
+        for _, dirs, body, _ in re.findall(mod.MARKED, page.read_text(), flags=re.S):
+            found += 1
+            assert body.strip() == mod.table([ROOT / d for d in dirs.split()]).strip(), \
+                f"{page.name}: the table of {dirs} is stale; regenerate it with the command in its marker"
+    assert found >= 1

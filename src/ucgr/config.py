@@ -95,7 +95,7 @@ class Config:
                                           "default: none; discrete: 4)", lo=0.0)
     alpha_init: Optional[float] = _s(None, "initial entropy temperature (default: 1.0; discrete: 0.05)", lo=0.0, lo_open=True)
     # --- curriculum, common to every method --------------------------------------------------
-    on_reach: str = _s("stay", "once the commanded goal is reached: keep it to the episode's end (stay), add "
+    on_reach: str = _s("next", "once the commanded goal is reached: keep it to the episode's end (stay), add "
                        "go_explore to the random-action probability per step spent at it (explore: Go-Explore, "
                        "Pitis et al.), or command the strategy's next proposal at once (next)", choices=ON_REACH)
     go_explore: float = _s(0.1, "explore: random-action probability added per step at the commanded goal "
