@@ -89,7 +89,7 @@ def collect(src, dst):
         cell = done.parent
         out = Path(dst) / cell.name
         out.mkdir(parents=True, exist_ok=True)
-        for name in ("metrics.csv", "config.json", "summary.json"):
+        for name in ("metrics.csv", "metrics.jsonl", "config.json", "summary.json"):
             shutil.copy2(cell / name, out / name)
         frames = sorted((cell / "curriculum").glob("eval_*.png"))
         if frames:
