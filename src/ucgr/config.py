@@ -95,9 +95,10 @@ class Config:
                                           "default: none; discrete: 4)", lo=0.0)
     alpha_init: Optional[float] = _s(None, "initial entropy temperature (default: 1.0; discrete: 0.05)", lo=0.0, lo_open=True)
     # --- curriculum, common to every method --------------------------------------------------
-    on_reach: str = _s("next", "once the commanded goal is reached: keep it to the episode's end (stay), add "
-                       "go_explore to the random-action probability per step spent at it (explore: Go-Explore, "
-                       "Pitis et al.), or command the strategy's next proposal at once (next)", choices=ON_REACH)
+    on_reach: Optional[str] = _s(None, "once the commanded goal is reached: keep it to the episode's end (stay), add "
+                                 "go_explore to the random-action probability per step spent at it (explore: "
+                                 "Go-Explore, Pitis et al.), or command the strategy's next proposal at once (next) "
+                                 f"(default: {_per_family('on_reach')})", choices=ON_REACH)
     go_explore: float = _s(0.1, "explore: random-action probability added per step at the commanded goal "
                            "(mrl's go_eexplore)", lo=0.0, hi=1.0)
     stagger: bool = _s(False, "first episodes of random lengths, so the envs' time limits (and goal choices) are "
@@ -187,6 +188,7 @@ ACTION_SPACE_DEFAULTS = {
 FAMILY_DEFAULTS = {
     "updates_per_round": {fam: spec.updates_per_round for fam, spec in _tasks.families().items()},
     "num_envs": {fam: spec.num_envs for fam, spec in _tasks.families().items()},
+    "on_reach": {fam: spec.on_reach for fam, spec in _tasks.families().items()},
 }
 # JaxGCRL's CRL, the paper's backbone: about one update of batch 256 per 16 environment steps.
 PAPER_STEPS_PER_UPDATE = 16
