@@ -116,6 +116,10 @@ class Trainer:
         j = jnp.clip(ij[..., 1], 0, lay.width - 1)
         return i * lay.width + j
 
+    def _at_goals(self, obs, goals):
+        """success of each observation (N, obs_dim) against each goal (G, D): (N, G) bool."""
+        return jax.vmap(jax.vmap(self.task.success, in_axes=(None, 0)), in_axes=(0, None))(obs, goals)
+
     def _picture_grid(self):
         lay = self.task.layout
         if lay is None or self.task.xy_to_goal is None:
@@ -151,8 +155,6 @@ class Trainer:
         E, T = cfg.num_envs, task.episode_length
         v_step, v_reset, v_goal_of = jax.vmap(task.step), jax.vmap(task.reset), jax.vmap(task.goal_of)
         v_success = jax.vmap(task.success)
-        # success of each env's state against every evaluation goal: (E, G)
-        found_of = jax.vmap(jax.vmap(task.success, in_axes=(None, 0)), in_axes=(0, None))
         explore = cfg.on_reach == "explore"
         learn = jnp.asarray(learning, bool)
 
@@ -191,7 +193,7 @@ class Trainer:
                 steps=cmd.steps + counted * E,
                 at_goal_steps=cmd.at_goal_steps + counted * jnp.sum(at & reached))
             visited = visited.at[self._cell_index(task.goal_xy(next_goal))].set(True)
-            hit = jnp.any(found_of(nxt.obs, self.found_goals), axis=0)
+            hit = jnp.any(self._at_goals(nxt.obs, self.found_goals), axis=0)
             first_found = jnp.where((first_found < 0) & hit, steps + E, first_found)
             out = (env.obs, action, next_goal, ep_id)
             s2 = (env2, jnp.where(done, 0, t1), ep_id + done, goal2,
@@ -355,7 +357,7 @@ class Trainer:
         metrics["curriculum/at_goal_share"] = c.cmd.at_goal_steps / jnp.maximum(c.cmd.steps, 1.0)
         states = replay.sample_obs(c.buffer, jax.random.fold_in(k_pic, 2), PICTURE_ACHIEVED)
         for s, sl in self.found_slices.items():
-            at_eval = jax.vmap(jax.vmap(task.success, in_axes=(None, 0)), in_axes=(0, None))(states, self.found_goals[sl])
+            at_eval = self._at_goals(states, self.found_goals[sl])
             metrics[f"curriculum/eval_goal_found_{s}"] = jnp.mean(jnp.any(at_eval, axis=1).astype(jnp.float32))
             metrics[f"curriculum/eval_goals_ever_{s}"] = jnp.mean((c.first_found[sl] >= 0).astype(jnp.float32))
         if one_set:
