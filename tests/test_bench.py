@@ -2,6 +2,8 @@
 
 import json
 
+import pytest
+
 from ucgr import cli
 
 
@@ -13,7 +15,12 @@ def test_bench_writes_figures(tmp_path):
               "--rounds", "2", "--reps", "2", "--out", str(out)])
     res = json.loads(out.read_text())
     r = res["methods"]["crl"]
-    for part in ("acting", "updates", "evaluate", "train/seeds=1", "train/seeds=2"):
-        assert r[part]["per_sec"] > 0 and r[part]["reps"] == 2 and r[part]["compile_s"] > 0, part
+    # What each part's rate counts per timed call: 2 rounds of 16 envs x 8 steps, 2 updates a round,
+    # the seeds' steps together, an evaluation of 8 episodes per set and policy (70 steps each).
+    per_call = {"acting": 2 * 16 * 8, "updates": 2 * 2, "train/seeds=1": 2 * 16 * 8, "train/seeds=2": 2 * 2 * 16 * 8,
+                "evaluate": 2 * 1 * 8 * 70}
+    for part, n in per_call.items():
+        assert r[part]["reps"] == 2 and r[part]["compile_s"] > 0, part
+        assert r[part]["per_sec"] * r[part]["median_s"] == pytest.approx(n), part
     assert res["memory"]["host_peak_rss_mib"] > 0
     assert r["env_steps_per_update"] == 16 * 8 / 2

@@ -146,4 +146,8 @@ def test_help_lists_settings_with_defaults():
                          check=True).stdout
     for flag in ("--batch-size", "--logsumexp-coef", "--ucgr-subset", "--mega-bandwidth", "--energy"):
         assert flag in out
-    assert "default: 256" in out
+    # the batch size's own help line carries its default (click wraps long help onto further lines)
+    lines = out.splitlines()
+    i = next(i for i, l in enumerate(lines) if l.lstrip().startswith("--batch-size"))
+    j = next(j for j in range(i + 1, len(lines)) if lines[j].lstrip().startswith("-"))
+    assert "default: 256" in " ".join(lines[i:j])

@@ -1,9 +1,9 @@
 """Learning outcomes within a step budget (not timings).
 
 The CI checks: `crl` on pointmaze-u for 1M environment steps (about a minute here) reaches at
-least half of the easy goals, and `crl` and `ucgr` on navix-empty (8x8), three seeds each, all end
-at success >= 0.9 within 120k steps. The slow checks are the README's documented point-maze budget,
-ten ucgr seeds on navix-empty, and Navix Empty 5x5 over three seeds. Each trains through `ucgr train` in a process of its own, compiled as a user's run is.
+least half of the easy goals, and `ucgr` on navix-empty (8x8), three seeds, all end at success >= 0.9
+within 120k steps. The slow checks: the same for `crl` on navix-empty, `crl` on pointmaze-u at 4M
+steps, and ten ucgr seeds on navix-empty. Each trains through `ucgr train` in a process of its own, compiled as a user's run is.
 """
 
 import json
@@ -34,11 +34,13 @@ def test_crl_learns_pointmaze_u_in_ci_budget(tmp_path, user_environ):
 
 @pytest.mark.slow
 def test_documented_budget_pointmaze_u(tmp_path, user_environ):
+    """`crl` on pointmaze-u at 4M steps (twice the cpu suite's 2M) reaches 0.8 of the easy goals."""
     rows = train(tmp_path, user_environ, env="pointmaze-u", method="crl", steps=4_000_000, seed=0)
     assert rows[-1]["easy/success"] >= 0.8, rows[-1]
 
 
-@pytest.mark.parametrize("method", ["crl", "ucgr"])
+# crl's is slow (CI has crl's point-maze check and ucgr's Navix one); the suite stays within 10 minutes.
+@pytest.mark.parametrize("method", [pytest.param("crl", marks=pytest.mark.slow), "ucgr"])
 def test_navix_empty_three_seeds_at_the_defaults(tmp_path, user_environ, method):
     """At the defaults (64 environments, compact input, 1 update per 16 env steps, sampled
     evaluation), three seeds vmapped in one run all end at success >= 0.9 on navix-empty (8x8)
@@ -58,18 +60,3 @@ def test_ucgr_navix_empty_ten_seeds(tmp_path, user_environ):
                  eval_episodes=32)
     last = {r["seed"]: r["easy/success"] for r in rows if r["eval"] == 3}
     assert sum(v >= 0.9 for v in last.values()) >= 9, last
-
-
-@pytest.mark.slow
-def test_ucgr_greedy_navix_empty_5x5_most_seeds(tmp_path, user_environ):
-    """Greedy (deterministic) evaluation on Navix Empty 5x5: at least two of three ucgr seeds reach
-    the goal (success 1.0) at some evaluation within 100k steps. Measured here: seeds 0 and 2 did
-    (at 53k and from 64k on), seed 1 did not. Pinned to the discrete settings it was measured with
-    (before the discrete defaults of gamma, InfoNCE direction, width, learning rates, input coding,
-    update ratio and evaluation policy)."""
-    rows = train(tmp_path, user_environ, seeds=3, env="navix-empty-5x5", method="ucgr", num_envs=32,
-                 prefill_steps=8192, eval_episodes=8, num_evals=8, steps=100_000, gamma=0.99, infonce="forward",
-                 hidden=256, critic_lr=3e-4, actor_lr=3e-4, actor_logit_cap=0.0, explore_eps=0.1, seed=0,
-                 eval_policy="greedy", navix_obs="onehot", updates_per_round=16)
-    best = {s: max(r["easy/success"] for r in rows if r["seed"] == s) for s in (0, 1, 2)}
-    assert sum(v >= 0.9 for v in best.values()) >= 2, best

@@ -50,3 +50,56 @@ def test_no_log_writes_no_event_files(tiny_cfg, tmp_path):
 
     res = run(tiny_cfg, progress=False, run_dir=tmp_path / "r")
     assert not (res.run_dir / "tensorboard").exists()
+
+
+def _wandb_records(path):
+    """The protobuf Records of a .wandb file (LevelDB log format: 32 KiB blocks of records, each with a
+    7-byte header: crc, length, type full/first/middle/last), after the file's 7-byte ':W&B' header."""
+    from wandb.proto import wandb_internal_pb2
+
+    data, i, block, buf = path.read_bytes(), 7, 32768, b""
+    assert data[:4] == b":W&B"
+    while i + 7 <= len(data):
+        left = block - i % block
+        if left < 7:
+            i += left
+            continue
+        _, n, kind = struct.unpack("<IHB", data[i:i + 7])
+        if kind == 0:
+            i += left
+            continue
+        chunk, i = data[i + 7:i + 7 + n], i + 7 + n
+        buf = chunk if kind in (1, 2) else buf + chunk
+        if kind in (1, 4):
+            rec = wandb_internal_pb2.Record()
+            rec.ParseFromString(buf)
+            yield rec
+
+
+def test_wandb_offline_runs_hold_the_rows_frames_and_config(tiny_cfg, tmp_path, monkeypatch):
+    import json
+    import math
+
+    pytest.importorskip("wandb")
+    from ucgr.runner import run
+
+    monkeypatch.delenv("WANDB_MODE", raising=False)   # offline is the default
+    res = run(tiny_cfg.replace(log="wandb"), seeds=[0, 1], progress=False, run_dir=tmp_path / "myrun")
+    files = sorted((res.run_dir / "wandb").glob("offline-run-*/run-*.wandb"))
+    assert len(files) == 2
+    for seed in (0, 1):
+        (path,) = [f for f in files if f.name.endswith(f"-seed{seed}.wandb")]
+        recs = list(_wandb_records(path))
+        (meta,) = [r.run for r in recs if r.WhichOneof("record_type") == "run"]
+        assert (meta.project, meta.run_group, meta.display_name) == ("ucgr", "myrun", f"myrun-seed{seed}")
+        config = {c.key: json.loads(c.value_json) for c in meta.config.update}
+        assert config["env"] == "pointmaze-u" and config["seed"] == seed and config["resolved"]["on_reach"] == "stay"
+        history = [{"/".join(i.nested_key) or i.key: json.loads(i.value_json) for i in r.history.item}
+                   for r in recs if r.WhichOneof("record_type") == "history"]
+        rows = [r for r in res.rows if r["seed"] == seed]
+        assert [h["_step"] for h in history] == [r["env_steps"] for r in rows]
+        for h, r in zip(history, rows):
+            for k in ("easy/success", "hard/distance", "train/critic_loss", "curriculum/score_visits_corr"):
+                assert (math.isnan(h[k]) and math.isnan(r[k])) or h[k] == pytest.approx(r[k], rel=1e-6, abs=1e-7)
+            # the frames go with the first seed's run, one per evaluation
+            assert (h.get("curriculum/_type") == "image-file") == (seed == 0)

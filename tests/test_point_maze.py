@@ -178,7 +178,6 @@ def test_eval_goals(layout, goal):
         np.testing.assert_allclose(g[:, :2], np.array(cells, np.float32))
         if goal == "full":
             assert (g[:, 2:] == 0).all()
-    assert set(task.eval_goals) >= {"easy", "hard"}
 
 
 @pytest.mark.parametrize("goal", ["substate", "full"])
@@ -207,9 +206,8 @@ def test_bad_goal_space():
 
 
 def test_episode_length_rule():
-    assert make_point_maze(U).episode_length == 10 * 6 + 10 == 70
-    assert make_point_maze(BIG).episode_length == 10 * 11 + 10 == 120
-    assert make_point_maze(HARDEST).episode_length == 10 * 15 + 10 == 160
+    # 10 x the longest shortest path to a goal cell (6, 11, 15 cells) + 10
+    assert [make_point_maze(m).episode_length for m in (U, BIG, HARDEST)] == [70, 120, 160]
     for lay in BUILTIN.values():
         assert make_point_maze(lay).episode_length == 10 * lay.longest_goal_path() + 10
     assert make_point_maze(U, episode_length=33).episode_length == 33

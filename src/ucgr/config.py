@@ -125,8 +125,9 @@ class Config:
     run_dir: Optional[str] = _s(None, "output directory (default: runs/<date>-<env>-<method>-s<seed>)")
     checkpoint_every: int = _s(1, "write a checkpoint every this many evaluations", lo=1)
     keep_checkpoints: int = _s(2, "checkpoints kept (oldest removed first)", lo=1)
-    log: str = _s("none", "live view beside the metrics files: TensorBoard event files in RUN_DIR/tensorboard "
-                  "(scalars over env steps, curriculum frames as images)", choices=("none", "tensorboard"))
+    log: str = _s("none", "live view beside the metrics files: TensorBoard event files in RUN_DIR/tensorboard, or "
+                  "Weights & Biases runs (offline in RUN_DIR/wandb unless WANDB_MODE=online); scalars over env "
+                  "steps, curriculum frames as images", choices=("none", "tensorboard", "wandb"))
 
     # ---------------------------------------------------------------------------------------
     def replace(self, **kw) -> "Config":
