@@ -22,5 +22,7 @@ def test_bench_writes_figures(tmp_path):
     for part, n in per_call.items():
         assert r[part]["reps"] == 2 and r[part]["compile_s"] > 0, part
         assert r[part]["per_sec"] * r[part]["median_s"] == pytest.approx(n), part
+    assert r["updates"]["flops_each"] > 32 * 32 * 2   # at least the first layer's matmul of the batch
+    assert 0 < r["round_shares"]["updates"] < 1 and 0 < r["round_shares"]["acting"] < 1
     assert res["memory"]["host_peak_rss_mib"] > 0
     assert r["env_steps_per_update"] == 16 * 8 / 2

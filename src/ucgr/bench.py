@@ -43,7 +43,10 @@ class _Case:
 
     def report(self):
         med = sorted(self.times)[len(self.times) // 2]
-        return {"per_sec": self.steps / med, "median_s": med, "compile_s": self.compile_s, "reps": len(self.times)}
+        out = {"per_sec": self.steps / med, "median_s": med, "compile_s": self.compile_s, "reps": len(self.times)}
+        if hasattr(self, "flops"):
+            out["flops_each"] = self.flops
+        return out
 
 
 def _cases(cfg: Config, rounds: int, seeds: Sequence[int], parts: bool):
@@ -83,6 +86,11 @@ def _cases(cfg: Config, rounds: int, seeds: Sequence[int], parts: bool):
             return c2._replace(stats={**c2.stats, "n": c2.stats["n"] + 0.0 * m["easy/success"]})
 
         cases.append(_Case(f"{cfg.method}/evaluate", jax.jit(evaluate), carry, eval_steps))
+        # XLA's own count for one update (a scan's cost analysis counts its body once, so not the case above).
+        one = jax.jit(lambda ls, buf, k: tr.learner.update(ls, replay.sample(buf, k, cfg.batch_size, cfg.gamma), k)[0])
+        cost = one.lower(carry.learner, carry.buffer, carry.key).compile().cost_analysis()
+        cost = cost[0] if isinstance(cost, (list, tuple)) else cost
+        cases[-2].flops = float((cost or {}).get("flops", float("nan")))
     for n in seeds:
         c = carry if n == 1 else jax.block_until_ready(
             jax.jit(tr.init_seeds)(jax.vmap(jax.random.PRNGKey)(jnp.arange(n, dtype=jnp.uint32))))
@@ -120,7 +128,8 @@ def bench(cfg: Config, methods: Sequence[str] | None = None, seeds: Sequence[int
     for m in methods:
         cases, init_s, resolved = _cases(cfg.replace(method=m), rounds, seeds, parts)
         results["methods"][m] = {"init_and_prefill_s": init_s,
-                                 "env_steps_per_update": resolved.steps_per_round / resolved.updates_per_round}
+                                 "env_steps_per_update": resolved.steps_per_round / resolved.updates_per_round,
+                                 "updates_per_round": resolved.updates_per_round}
         echo(f"{m}: {ratio_text(resolved)}; {_paper_text(resolved)}")
         all_cases += cases
         echo(f"compiled {m}: " + ", ".join(f"{c.name.split('/', 1)[1]} {c.compile_s:.1f}s" for c in cases))
@@ -136,8 +145,17 @@ def bench(cfg: Config, methods: Sequence[str] | None = None, seeds: Sequence[int
             echo(f"{m:5s} random actions {r['random_acting']['per_sec']:>12,.0f} env steps/s "
                  f"({cfg.n_envs} envs, with auto-reset and buffer inserts)")
             echo(f"{m:5s} acting alone   {r['acting']['per_sec']:>12,.0f} env steps/s")
-            echo(f"{m:5s} updates alone  {r['updates']['per_sec']:>12,.1f} updates/s "
-                 f"(batch {cfg.batch_size})")
+            u = r["updates"]
+            echo(f"{m:5s} updates alone  {u['per_sec']:>12,.1f} updates/s (batch {cfg.batch_size}; "
+                 f"{u['flops_each'] / 1e6:.0f} MFLOP each, {u['flops_each'] * u['per_sec'] / 1e9:.1f} GFLOP/s)")
+            # Where a training round's time goes, from the parts' rates.
+            t = r[f"train/seeds={seeds[0]}"]["per_sec"] / seeds[0]
+            steps_per_round = r["env_steps_per_update"] * r["updates_per_round"]
+            share = {"updates": r["updates_per_round"] / u["per_sec"] * t / steps_per_round,
+                     "acting": t / r["acting"]["per_sec"]}
+            r["round_shares"] = share
+            echo(f"{m:5s} of a training round's time, updates alone take {100 * share['updates']:.0f}%, acting "
+                 f"alone {100 * share['acting']:.0f}% (timed apart, so the two need not sum to 100%)")
             ev = r["evaluate"]["median_s"]
             interval = results["rounds_per_eval"] * cfg.steps_per_round / r[f"train/seeds={seeds[0]}"]["per_sec"] * seeds[0]
             echo(f"{m:5s} one evaluation {ev:>12.3f} s ({100 * ev / (ev + interval):.1f}% of an evaluation interval)")

@@ -94,12 +94,25 @@ class Learner:
         """The actor network's output: logits (discrete) or (mean, log_std)."""
         return self.actor_net.apply(actor, self._obs_in(obs), self._goal_in(goal))
 
+    @property
+    def shares_forward(self) -> bool:
+        """Whether the critic loss computes phi(s, a) for every action anyway (a heads encoder on a
+        finite action set): the actor's loss then reuses it instead of a second forward pass."""
+        return self.discrete and self.cfg.sa_encoder == "heads"
+
     def critic_loss(self, critic, batch: Batch):
-        sa = self.encode_sa(critic, batch.obs, batch.action)
+        if self.shares_forward:
+            # What HeadsEncoder.__call__ computes, with every action's phi kept for the actor.
+            sa_all = self.critic_net.apply(critic, self._obs_in(batch.obs), method=Critic.encode_sa_all)
+            sa = jnp.einsum("...a,...ad->...d", self._action_in(batch.action), sa_all)
+        else:
+            sa = self.encode_sa(critic, batch.obs, batch.action)
         g = self.encode_g(critic, batch.goal)
         logits = energy(sa, g, self.cfg.energy)
         loss, aux = losses.infonce_loss(logits, self.cfg.logsumexp_coef, self.cfg.infonce)
         aux["sa_repr"] = sa
+        if self.shares_forward:
+            aux["sa_all"], aux["g_repr"] = sa_all, g
         return loss, aux
 
     # --- actor ------------------------------------------------------------------------------
@@ -115,13 +128,19 @@ class Learner:
             return goal
         return goal.at[:n].set(jnp.roll(goal, 1, axis=0)[:n])
 
-    def actor_loss(self, actor, critic, log_alpha, batch: Batch, key):
+    def actor_loss(self, actor, critic, log_alpha, batch: Batch, key, shared=None):
+        """``shared``: the critic loss's (sa_all, g_repr) at the same critic parameters, if it has them:
+        the actor's q_all is then read off them (its goals are rows of the batch's, see actor_goals)."""
         alpha = jnp.exp(log_alpha)
         goal = self.actor_goals(batch.goal)
         if self.discrete:
             logits_pi = self.policy_out(actor, batch.obs, goal)
-            loss, entropy = losses.discrete_actor_loss(self.q_all(critic, batch.obs, goal), logits_pi, alpha,
-                                                       self.cfg.discrete_actor)
+            if shared is None:
+                q_all = self.q_all(critic, batch.obs, goal)
+            else:
+                sa_all, g_repr = jax.lax.stop_gradient(shared)
+                q_all = paired_energy(sa_all, self.actor_goals(g_repr)[:, None, :], self.cfg.energy)
+            loss, entropy = losses.discrete_actor_loss(q_all, logits_pi, alpha, self.cfg.discrete_actor)
         else:
             mean, log_std = self.policy_out(actor, batch.obs, goal)
             action, logp = gaussian_sample(mean, log_std, key)
@@ -135,8 +154,9 @@ class Learner:
     def update(self, state: LearnerState, batch: Batch, key):
         (c_loss, aux), c_grad = jax.value_and_grad(self.critic_loss, has_aux=True)(state.critic, batch)
         critic_fixed = jax.lax.stop_gradient(state.critic)
+        shared = (aux["sa_all"], aux["g_repr"]) if self.shares_forward else None
         (a_loss, entropy), a_grad = jax.value_and_grad(self.actor_loss, has_aux=True)(
-            state.actor, critic_fixed, state.log_alpha, batch, key)
+            state.actor, critic_fixed, state.log_alpha, batch, key, shared)
         al_loss, al_grad = jax.value_and_grad(losses.alpha_loss)(state.log_alpha, entropy, self.target_entropy)
 
         c_upd, critic_opt = self.critic_tx.update(c_grad, state.critic_opt, state.critic)
