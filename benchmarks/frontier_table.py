@@ -1,8 +1,10 @@
 """The frontier table of docs/results.md from committed run folders (metrics.csv, config.json).
 
     python benchmarks/frontier_table.py docs/figures/frontier-doorkey docs/figures/frontier-critic ...
+    python benchmarks/frontier_table.py docs/figures/navix-cpu-next/navix-doorkey__substate__ucgr   # one run
     python benchmarks/frontier_table.py --collect sweeps/onreach-doorkey docs/figures/frontier-doorkey
     python benchmarks/frontier_table.py --update docs/results.md   # every marked table regenerated
+    python benchmarks/frontier_table.py --final docs/figures/pointmaze-u/final.csv ...   # the claims' table
 
 One row per run folder (a sweep cell: its seeds together): the settings that differ between the
 rows, final success (mean ± std over seeds), how many seeds reached 0.5, the mean env steps to a
@@ -21,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-SETTINGS = ("on_reach", "stagger", "infonce", "gamma", "mega_q_adaptive")
+SETTINGS = ("on_reach", "stagger", "infonce", "gamma", "mega_q_adaptive", "ucgr_subset", "ucgr_candidates")
 RESOLVED = {"infonce": "symmetric", "gamma": 0.9}   # the discrete defaults where config.json says null
 
 
@@ -51,7 +53,7 @@ def cell_line(cell: Path, threshold: float = 0.5) -> dict:
     out = {"task": settings["env"].replace("navix-", ""), "method": settings["method"]}
     for k in SETTINGS:
         v = settings.get(k)
-        out[k] = RESOLVED.get(k) if v is None else v
+        out[k] = cfg.get("resolved", {}).get(k, RESOLVED.get(k)) if v is None else v
     out.update({
         "seeds": len(seeds), "steps": int(fin[0]["env_steps"]),
         "success": f"{succ.mean():.2f} ± {succ.std():.2f}",
@@ -68,7 +70,9 @@ def cell_line(cell: Path, threshold: float = 0.5) -> dict:
 
 
 def table(folders) -> str:
-    cells = [p.parent for f in folders for p in sorted(Path(f).glob("*/metrics.csv"))]
+    # a folder is a run (its own metrics.csv) or a sweep of them
+    cells = [p.parent for f in folders for p in
+             ([Path(f) / "metrics.csv"] if (Path(f) / "metrics.csv").is_file() else sorted(Path(f).glob("*/metrics.csv")))]
     # by task and method, each in the order of the folders given
     lines = sorted((cell_line(c) for c in cells), key=lambda line: (line["task"], line["method"]))
     if not lines:
@@ -78,6 +82,37 @@ def table(folders) -> str:
     md = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
     md += ["| " + " | ".join(str(line[k]) for k in keys) + " |" for line in lines]
     return "\n".join(md)
+
+
+def final_table(files) -> str:
+    """One row per task and goal space of ``ucgr plot``'s final.csv files: each method's final success
+    (mean over seeds) on the easy / hard set; crl is its cell trained on that set."""
+    rows = []
+    for f in files:
+        with open(f) as fh:
+            rows += list(csv.DictReader(fh))
+    order = list(dict.fromkeys((r["task"], r["goal"]) for r in rows))
+    md = ["| task | goals | steps per seed | seeds | ucgr | mega | crl |", "|---|---|---|---|---|---|---|"]
+    for task, goal in order:
+        mine = [r for r in rows if (r["task"], r["goal"]) == (task, goal)]
+        sets = list(dict.fromkeys(r["eval_set"] for r in mine))
+        cells = []
+        for m in ("ucgr", "mega", "crl"):
+            vals = []
+            for es in sets:
+                hit = [r for r in mine if r["method"] == m and r["eval_set"] == es and
+                       not (m == "crl" and any(r["run"].endswith("crl-" + o) for o in ("easy", "hard") if o != es))]
+                vals.append(f"{float(hit[0]['success_mean']):.2f}" if hit else "—")
+            cells.append(" / ".join(vals))
+        md.append(f"| {task} | {goal} | {int(mine[0]['env_steps']):,} | {mine[0]['seeds']} | " + " | ".join(cells) + " |")
+    return "\n".join(md)
+
+
+def _make(args, root=Path(".")):
+    """The table a marker's arguments name."""
+    if args and args[0] == "--final":
+        return final_table([root / a for a in args[1:]])
+    return table([root / d for d in args])
 
 
 def collect(src, dst):
@@ -104,7 +139,7 @@ def update(page, root=Path(".")):
     import re
 
     page = Path(page)
-    text = re.sub(MARKED, lambda m: m.group(1) + table([root / d for d in m.group(2).split()]) + "\n" + m.group(4),
+    text = re.sub(MARKED, lambda m: m.group(1) + _make(m.group(2).split(), root) + "\n" + m.group(4),
                   page.read_text(), flags=re.S)
     page.write_text(text)
 
@@ -116,4 +151,4 @@ if __name__ == "__main__":
         for page in sys.argv[2:]:
             update(page)
     else:
-        print(table(sys.argv[1:]))
+        print(_make(sys.argv[1:]))

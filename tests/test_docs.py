@@ -105,6 +105,6 @@ def test_generated_tables_in_the_docs_match_their_data():
     for page in [ROOT / "README.md"] + sorted((ROOT / "docs").glob("*.md")):
         for _, dirs, body, _ in re.findall(mod.MARKED, page.read_text(), flags=re.S):
             found += 1
-            assert body.strip() == mod.table([ROOT / d for d in dirs.split()]).strip(), \
+            assert body.strip() == mod._make(dirs.split(), ROOT).strip(), \
                 f"{page.name}: the table of {dirs} is stale; regenerate it with the command in its marker"
     assert found >= 1

@@ -105,8 +105,9 @@ class Config:
                        "spread over time instead of all at once")
     # --- goal strategies --------------------------------------------------------------------
     ucgr_candidates: str = _s("batch", "ucgr: score the last critic batch's positives, or a fresh buffer sample", choices=UCGR_CANDIDATES)
-    ucgr_subset: int = _s(16, "ucgr: candidates each starting environment takes the argmin over (the batch "
-                          "size: every env commands the batch's single argmin g*)", lo=1)
+    ucgr_subset: Optional[int] = _s(None, "ucgr: candidates each starting environment takes the argmin over (the "
+                                    "batch size: every env commands the batch's single argmin g*) (default: "
+                                    f"{_per_family('ucgr_subset')})", lo=1)
     mega_kde_samples: int = _s(500, "mega: achieved goals the KDE is fitted on (Pitis et al.: 10,000)", lo=2)
     mega_candidates: int = _s(500, "mega: fresh candidate achieved goals of each environment", lo=1)
     mega_bandwidth: float = _s(0.1, "mega: KDE bandwidth on standardised goals", lo=0.0, lo_open=True)
@@ -190,6 +191,7 @@ FAMILY_DEFAULTS = {
     "updates_per_round": {fam: spec.updates_per_round for fam, spec in _tasks.families().items()},
     "num_envs": {fam: spec.num_envs for fam, spec in _tasks.families().items()},
     "on_reach": {fam: spec.on_reach for fam, spec in _tasks.families().items()},
+    "ucgr_subset": {fam: spec.ucgr_subset for fam, spec in _tasks.families().items()},
 }
 # JaxGCRL's CRL, the paper's backbone: about one update of batch 256 per 16 environment steps.
 PAPER_STEPS_PER_UPDATE = 16
@@ -332,8 +334,9 @@ def validate(cfg: Config) -> Config:
         raise ConfigError(
             f"steps ({cfg.steps}) too few for {cfg.num_evals} evaluations: need at least prefill_steps + "
             f"num_evals*num_envs*unroll_length = {need}")
-    if cfg.ucgr_candidates == "batch" and cfg.ucgr_subset > cfg.batch_size:
-        raise ConfigError(f"ucgr_subset ({cfg.ucgr_subset}) is larger than the candidate batch ({cfg.batch_size})")
+    subset = cfg.ucgr_subset if cfg.ucgr_subset is not None else _family_default("ucgr_subset", cfg.env)
+    if cfg.ucgr_candidates == "batch" and subset > cfg.batch_size:
+        raise ConfigError(f"ucgr_subset ({subset}) is larger than the candidate batch ({cfg.batch_size})")
     if cfg.devices > 1 and (cfg.n_envs % cfg.devices or cfg.batch_size % cfg.devices):
         raise ConfigError(f"num_envs ({cfg.n_envs}) and batch_size ({cfg.batch_size}) must be divisible by "
                           f"devices ({cfg.devices})")

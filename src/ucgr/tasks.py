@@ -48,6 +48,7 @@ class TaskSpec:
     updates_per_round: int = 16           # default --updates-per-round (config.FAMILY_DEFAULTS)
     num_envs: int = 256                   # default --num-envs (config.FAMILY_DEFAULTS)
     on_reach: str = "stay"                # default --on-reach (config.FAMILY_DEFAULTS; measured on Navix)
+    ucgr_subset: int = 16                 # default --ucgr-subset (config.FAMILY_DEFAULTS; measured per family)
     layout: Any = None                    # a maze Layout, or a callable returning one (None: none)
     needs_maze: bool = False              # built from the user's --maze file
     listed: bool = True                   # a line of its own in `ucgr envs` (else one among "other sizes")
@@ -275,8 +276,8 @@ def _navix_episode_length(name):
 def navix_spec(name: str, description: str, listed: bool = True) -> TaskSpec:
     return TaskSpec(name=name, family="navix", description=description, build=_navix_build, discrete=True,
                     episode_length=_navix_episode_length(name), same_eval_sets=True,
-                    distance_unit="grid cells, Manhattan", num_envs=64, updates_per_round=64, on_reach="next", listed=listed,
-                    packages_family="navix")
+                    distance_unit="grid cells, Manhattan", num_envs=64, updates_per_round=64, on_reach="next",
+                    ucgr_subset=64, listed=listed, packages_family="navix")
 
 
 _MAZES = {"u": "U", "big": "Big", "hardest": "Hardest"}

@@ -66,6 +66,8 @@ def select(goals, scores, key, num_envs: int, subset: int):
 
 
 def make(cfg, task, learner) -> GoalStrategy:
+    from ucgr.config import resolve
     from ucgr.goals import crl, mega, ucgr
 
+    cfg = resolve(cfg, task.discrete)   # the task's defaults of the settings left unset (e.g. ucgr_subset)
     return {"crl": crl.make, "ucgr": ucgr.make, "mega": mega.make}[cfg.method](cfg, task, learner)
