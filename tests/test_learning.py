@@ -28,6 +28,8 @@ def train(tmp_path, env_vars, seeds: int = 1, **settings) -> list[dict]:
 
 
 def test_crl_learns_pointmaze_u_in_ci_budget(tmp_path, user_environ):
+    """`crl` on pointmaze-u, one seed, 1M env steps at the defaults: half the easy goals or more at
+    the last of 4 evaluations (the cpu suite's panel ends at 0.67 after 2M, 3 seeds)."""
     rows = train(tmp_path, user_environ, env="pointmaze-u", method="crl", steps=1_000_000, num_evals=4, seed=0)
     assert rows[-1]["easy/success"] >= 0.5, rows[-1]
 
