@@ -243,3 +243,15 @@ def test_mega_does_not_propose_a_taken_goal_again_before_its_next_refit():
     order = np.argsort(np.asarray(state.scores[0]))
     assert np.array_equal(second[0], np.asarray(state.goals[0, order[1]]))
     assert np.array_equal(second[1:], first[1:])
+
+
+def test_ucgr_subset_default_is_per_family_and_at_most_the_batch():
+    from ucgr.config import Config, resolve, validate
+    from ucgr.errors import ConfigError
+
+    assert resolve(validate(Config(env="pointmaze-u", method="ucgr")), False).ucgr_subset == 16
+    assert resolve(validate(Config(env="navix-doorkey", method="ucgr")), True).ucgr_subset == 64
+    small = validate(Config(env="navix-doorkey", method="ucgr", batch_size=32))
+    assert resolve(small, True).ucgr_subset == 32          # the whole batch where it is smaller
+    with pytest.raises(ConfigError, match="larger than the candidate batch"):
+        validate(Config(env="navix-doorkey", method="ucgr", batch_size=32, ucgr_subset=64))

@@ -107,7 +107,7 @@ class Config:
     ucgr_candidates: str = _s("batch", "ucgr: score the last critic batch's positives, or a fresh buffer sample", choices=UCGR_CANDIDATES)
     ucgr_subset: Optional[int] = _s(None, "ucgr: candidates each starting environment takes the argmin over (the "
                                     "batch size: every env commands the batch's single argmin g*) (default: "
-                                    f"{_per_family('ucgr_subset')})", lo=1)
+                                    f"{_per_family('ucgr_subset')}, at most the batch size)", lo=1)
     mega_kde_samples: int = _s(500, "mega: achieved goals the KDE is fitted on (Pitis et al.: 10,000)", lo=2)
     mega_candidates: int = _s(500, "mega: fresh candidate achieved goals of each environment", lo=1)
     mega_bandwidth: float = _s(0.1, "mega: KDE bandwidth on standardised goals", lo=0.0, lo_open=True)
@@ -230,6 +230,8 @@ def resolve(cfg: "Config", discrete: bool) -> "Config":
     for name, by_family in FAMILY_DEFAULTS.items():
         if getattr(cfg, name) is None:
             kw[name] = _family_default(name, cfg.env)
+    if cfg.ucgr_subset is None:   # the family's subset, at most the batch it is drawn from
+        kw["ucgr_subset"] = min(kw["ucgr_subset"], cfg.batch_size)
     return cfg.replace(**kw)
 
 
@@ -334,9 +336,8 @@ def validate(cfg: Config) -> Config:
         raise ConfigError(
             f"steps ({cfg.steps}) too few for {cfg.num_evals} evaluations: need at least prefill_steps + "
             f"num_evals*num_envs*unroll_length = {need}")
-    subset = cfg.ucgr_subset if cfg.ucgr_subset is not None else _family_default("ucgr_subset", cfg.env)
-    if cfg.ucgr_candidates == "batch" and subset > cfg.batch_size:
-        raise ConfigError(f"ucgr_subset ({subset}) is larger than the candidate batch ({cfg.batch_size})")
+    if cfg.ucgr_candidates == "batch" and cfg.ucgr_subset is not None and cfg.ucgr_subset > cfg.batch_size:
+        raise ConfigError(f"ucgr_subset ({cfg.ucgr_subset}) is larger than the candidate batch ({cfg.batch_size})")
     if cfg.devices > 1 and (cfg.n_envs % cfg.devices or cfg.batch_size % cfg.devices):
         raise ConfigError(f"num_envs ({cfg.n_envs}) and batch_size ({cfg.batch_size}) must be divisible by "
                           f"devices ({cfg.devices})")
