@@ -91,10 +91,14 @@ def final_table(files) -> str:
     for f in files:
         with open(f) as fh:
             rows += list(csv.DictReader(fh))
-    order = list(dict.fromkeys((r["task"], r["goal"]) for r in rows))
-    md = ["| task | goals | steps per seed | seeds | ucgr | mega | crl |", "|---|---|---|---|---|---|---|"]
-    for task, goal in order:
-        mine = [r for r in rows if (r["task"], r["goal"]) == (task, goal)]
+    for r in rows:   # the settings that tell cells apart (plot's column, without what they resolved to)
+        r["set"] = r.get("settings", "").split("resolved=")[0].strip(" ,")
+    order = list(dict.fromkeys((r["task"], r["goal"], r["set"]) for r in rows))
+    shown = any(k[2] for k in order)
+    md = ["| task | goals |" + (" settings |" if shown else "") + " steps per seed | seeds | ucgr | mega | crl |",
+          "|---|---|" + ("---|" if shown else "") + "---|---|---|---|---|"]
+    for task, goal, setting in order:
+        mine = [r for r in rows if (r["task"], r["goal"], r["set"]) == (task, goal, setting)]
         sets = list(dict.fromkeys(r["eval_set"] for r in mine))
         cells = []
         for m in ("ucgr", "mega", "crl"):
@@ -104,7 +108,8 @@ def final_table(files) -> str:
                        not (m == "crl" and any(r["run"].endswith("crl-" + o) for o in ("easy", "hard") if o != es))]
                 vals.append(f"{float(hit[0]['success_mean']):.2f}" if hit else "—")
             cells.append(" / ".join(vals))
-        md.append(f"| {task} | {goal} | {int(mine[0]['env_steps']):,} | {mine[0]['seeds']} | " + " | ".join(cells) + " |")
+        md.append(f"| {task} | {goal} |" + (f" {setting} |" if shown else "") +
+                  f" {int(mine[0]['env_steps']):,} | {mine[0]['seeds']} | " + " | ".join(cells) + " |")
     return "\n".join(md)
 
 
