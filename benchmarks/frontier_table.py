@@ -105,7 +105,7 @@ def final_table(files) -> str:
             vals = []
             for es in sets:
                 hit = [r for r in mine if r["method"] == m and r["eval_set"] == es and
-                       not (m == "crl" and any(r["run"].endswith("crl-" + o) for o in ("easy", "hard") if o != es))]
+                       not (m == "crl" and es in ("easy", "hard") and r["run"].endswith("crl-" + ({"easy", "hard"} - {es}).pop()))]
                 vals.append(f"{float(hit[0]['success_mean']):.2f}" if hit else "—")
             cells.append(" / ".join(vals))
         md.append(f"| {task} | {goal} |" + (f" {setting} |" if shown else "") +
