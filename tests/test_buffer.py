@@ -117,7 +117,7 @@ def test_navix_buffer_stores_uint8_and_trains_as_float32():
     for compact, b in ((True, batch), (False, ref)):
         lrn, ls = trainers[compact].learner, results[compact].learner
         c_grad, aux = jax.jit(jax.grad(lrn.critic_loss, has_aux=True))(ls.critic, b)
-        shared = (aux["sa_all"], aux["g_repr"]) if lrn.shares_forward else None
+        shared = lrn.shared_forward(aux)
         a_grad = jax.jit(lambda a: jax.grad(lrn.actor_loss, has_aux=True)(a, ls.critic, ls.log_alpha, b,
                                                                            jax.random.PRNGKey(2), shared)[0])(ls.actor)
         grads[compact] = (c_grad, a_grad)

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field, fields
 from typing import Any, Optional
 
 from ucgr import tasks as _tasks
+from ucgr.loggers import LOGGERS
 from ucgr.errors import ConfigError, closest  # noqa: F401  (their home is ucgr.errors; here for old imports)
 from ucgr.tasks import ANT_PIPELINES, GOAL_SPACES, NAVIX_OBS  # noqa: F401  (the task registry's choices)
 
@@ -128,7 +129,7 @@ class Config:
     keep_checkpoints: int = _s(2, "checkpoints kept (oldest removed first)", lo=1)
     log: str = _s("none", "live view beside the metrics files: TensorBoard event files in RUN_DIR/tensorboard, or "
                   "Weights & Biases runs (offline in RUN_DIR/wandb unless WANDB_MODE=online); scalars over env "
-                  "steps, curriculum frames as images", choices=("none", "tensorboard", "wandb"))
+                  "steps, curriculum frames as images", choices=LOGGERS)
 
     # ---------------------------------------------------------------------------------------
     def replace(self, **kw) -> "Config":

@@ -100,6 +100,10 @@ class Learner:
         finite action set): the actor's loss then reuses it instead of a second forward pass."""
         return self.discrete and self.cfg.sa_encoder == "heads"
 
+    def shared_forward(self, aux):
+        """What the actor's loss reads off the critic loss's aux (see ``actor_loss``), or None."""
+        return (aux["sa_all"], aux["g_repr"]) if self.shares_forward else None
+
     def critic_loss(self, critic, batch: Batch):
         if self.shares_forward:
             # What HeadsEncoder.__call__ computes, with every action's phi kept for the actor.
@@ -154,7 +158,7 @@ class Learner:
     def update(self, state: LearnerState, batch: Batch, key):
         (c_loss, aux), c_grad = jax.value_and_grad(self.critic_loss, has_aux=True)(state.critic, batch)
         critic_fixed = jax.lax.stop_gradient(state.critic)
-        shared = (aux["sa_all"], aux["g_repr"]) if self.shares_forward else None
+        shared = self.shared_forward(aux)
         (a_loss, entropy), a_grad = jax.value_and_grad(self.actor_loss, has_aux=True)(
             state.actor, critic_fixed, state.log_alpha, batch, key, shared)
         al_loss, al_grad = jax.value_and_grad(losses.alpha_loss)(state.log_alpha, entropy, self.target_entropy)
