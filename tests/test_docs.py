@@ -92,15 +92,21 @@ def test_every_figure_the_docs_show_or_name_is_in_the_repository():
             assert str(p.relative_to(root)) in tracked, f"{p.relative_to(root)} is not tracked by git"
 
 
-def test_generated_tables_in_the_docs_match_their_data():
-    """Every table between `<!-- table: python benchmarks/frontier_table.py DIRS -->` and
-    `<!-- end table -->` is what that command makes from the committed run folders today."""
+def _frontier_table():
     import importlib.util
-    import re
 
     spec = importlib.util.spec_from_file_location("frontier_table", ROOT / "benchmarks" / "frontier_table.py")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
+    return mod
+
+
+def test_generated_tables_in_the_docs_match_their_data():
+    """Every table between `<!-- table: python benchmarks/frontier_table.py DIRS -->` and
+    `<!-- end table -->` is what that command makes from the committed run folders today."""
+    import re
+
+    mod = _frontier_table()
     found = 0
     for page in [ROOT / "README.md"] + sorted((ROOT / "docs").glob("*.md")):
         for _, dirs, body, _ in re.findall(mod.MARKED, page.read_text(), flags=re.S):
@@ -108,3 +114,26 @@ def test_generated_tables_in_the_docs_match_their_data():
             assert body.strip() == mod._make(dirs.split(), ROOT).strip(), \
                 f"{page.name}: the table of {dirs} is stale; regenerate it with the command in its marker"
     assert found >= 1
+
+
+def test_the_readme_summary_shows_only_runs_at_todays_defaults(tmp_path):
+    """The README's table (``--summary``) takes a run folder only if it trained at today's defaults
+    for its task and method; another method's own settings do not count."""
+    import json
+    import shutil
+
+    mod = _frontier_table()
+    src = ROOT / "docs" / "figures" / "pointmaze-hardest-now"
+    for name in ("ucgr", "mega"):
+        shutil.copytree(src / f"pointmaze-hardest__substate__{name}", tmp_path / name)
+    row = mod.summary_table([tmp_path]).splitlines()[2].split("|")
+    assert row[1].strip().startswith("pointmaze-hardest, substate, easy / hard")
+    assert "—" not in row[2] and "—" not in row[3] and row[4].strip() == "— / —"   # no crl cell given
+    cfg_file = tmp_path / "ucgr" / "config.json"
+    cfg = json.loads(cfg_file.read_text())
+    cfg_file.write_text(json.dumps({**cfg, "mega_candidates": 7}))
+    assert mod.off_defaults(tmp_path / "ucgr") == {}
+    cfg_file.write_text(json.dumps({**cfg, "ucgr_subset": 256}))
+    assert mod.off_defaults(tmp_path / "ucgr") == {"ucgr_subset": (256, 16)}
+    row = mod.summary_table([tmp_path]).splitlines()[2].split("|")
+    assert row[2].strip() == "— / —" and "—" not in row[3]

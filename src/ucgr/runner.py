@@ -258,7 +258,8 @@ def _run(cfg, seeds, progress, run_dir, resume, stop) -> RunResult:
     t_start = time.perf_counter()
     done_steps = (cfg.prefill_rounds + (e0 * n_chunks + q0) * per_chunk) * cfg.steps_per_round * len(seeds)
     bar = tqdm(total=trainer.total_steps * len(seeds), unit="step", unit_scale=True, dynamic_ncols=True,
-               disable=not progress, desc=f"{cfg.env} {cfg.method}", initial=0)
+               disable=not progress, desc=f"{cfg.env} {cfg.method}", initial=done_steps)
+    # steps done before this start count as initial, not as progress: the rate stays true on a resume
     if not resume:
         carry = jax.block_until_ready(init(keys))
     if stop.requested:   # before the first chunk: nothing trained since the start or the checkpoint
@@ -266,7 +267,6 @@ def _run(cfg, seeds, progress, run_dir, resume, stop) -> RunResult:
         raise Interrupted(f"interrupted before training resumed; {found.name} is unchanged. Resume with: ucgr "
                           f"train --resume {out}" if resume else
                           "interrupted before training started: nothing to save; run the same command again")
-    bar.update(done_steps)
     bar.write(f"{cfg.env} {cfg.method}: {ratio_text(trainer.cfg)}")
     bar.write(disk_line)
     if resume:
