@@ -121,15 +121,15 @@ RUN_KEYS = {"steps", "seed", "run_dir", "num_evals", "eval_episodes", "checkpoin
 
 def off_defaults(cell: Path) -> dict:
     """The settings a run folder trained with that differ from today's defaults for its task and
-    method: {name: (run's, today's)}, both resolved. Settings added after the run count at the value
-    it ran with (``rundir.with_defaults``); another method's own settings are ignored."""
+    method: {name: (run's, today's)}, both resolved (``rundir.effective_settings``); another method's
+    own settings are ignored."""
     from ucgr import config, rundir, tasks
 
-    cfg = rundir.saved_config(rundir.read_run(cell)[0])
-    discrete = tasks.is_discrete(cfg.env)
-    mine = config.resolve(cfg, discrete).to_dict()
-    today = config.resolve(config.Config(env=cfg.env, goal=cfg.goal, method=cfg.method), discrete).to_dict()
-    own = {m + "_" for m in ("ucgr", "mega") if m != cfg.method}
+    mine = rundir.effective_settings(rundir.read_config(cell))
+    env, method = mine["env"], mine["method"]
+    today = config.resolve(config.Config(env=env, goal=mine["goal"], method=method),
+                           tasks.is_discrete(env)).to_dict()
+    own = {m + "_" for m in ("ucgr", "mega") if m != method}
     return {k: (v, today[k]) for k, v in mine.items()
             if k not in RUN_KEYS and not any(k.startswith(o) for o in own) and v != today[k]}
 

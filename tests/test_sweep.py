@@ -339,6 +339,22 @@ def test_a_method_setting_is_a_variant_only_among_that_methods_runs(tmp_path):
         "crl", "mega (mega_kde_samples=2000)", "mega (mega_kde_samples=500)"]
 
 
+def test_a_setting_left_unset_is_the_variant_of_the_value_it_resolved_to(tmp_path):
+    """Unset (the task's default) and set to the same value are one variant; an unset setting takes
+    the value the run's own ``resolved`` block records; the block itself is not a setting."""
+    from ucgr.plots import find_runs, panels
+
+    rng = np.random.default_rng(0)
+    _fake_run(tmp_path, "a", "ucgr", "easy", [0], [1000], rng)                      # on_reach unset: stay
+    _fake_run(tmp_path, "b", "ucgr", "easy", [0], [1000], rng, on_reach="stay")
+    _fake_run(tmp_path, "c", "ucgr", "easy", [0], [1000], rng)
+    cfg = json.loads((tmp_path / "c" / "config.json").read_text())
+    (tmp_path / "c" / "config.json").write_text(json.dumps({**cfg, "resolved": {"on_reach": "next"}}))
+    easy = panels(find_runs([tmp_path]))[0]
+    assert sorted(s["label"] for s in easy["series"]) == [
+        "ucgr (on_reach=next)", "ucgr (on_reach=stay)", "ucgr (on_reach=stay)"]
+
+
 def test_a_setting_added_later_counts_as_its_default(tmp_path):
     """A finished cell whose config.json predates a setting (so lacks its key) still matches."""
     import json

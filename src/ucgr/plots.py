@@ -77,8 +77,8 @@ class CellRun:
         self.path = Path(path)
         cfg = rundir.read_config(self.path) or {}
         self.seeds = cfg.pop("seeds", None)
-        if cfg:
-            cfg = rundir.with_defaults(cfg)
+        if cfg:   # resolved, so an unset setting and the same value set are not two variants
+            cfg = rundir.effective_settings(cfg)
         self.cfg = cfg
         self.rows = rundir.read_metrics(self.path)
         self.env = cfg.get("env", self.path.name)

@@ -16,7 +16,7 @@ import os
 from pathlib import Path
 
 from ucgr import tasks as _tasks
-from ucgr.config import EVAL_SETS, Config, from_dict
+from ucgr.config import EVAL_SETS, Config, ConfigError, from_dict, resolve
 
 CONFIG = "config.json"
 METRICS_JSONL = "metrics.jsonl"
@@ -72,6 +72,21 @@ def saved_config(saved: dict) -> Config:
     """The Config of a run directory's ``config.json`` contents (its ``seeds`` and retired entries
     left out)."""
     return from_dict({k: v for k, v in with_defaults(saved).items() if k != "seeds" and k not in RETIRED})
+
+
+def effective_settings(saved: dict) -> dict:
+    """Every setting a run trained with, from ``config.json``'s contents: the ones it predates at the
+    value it ran with (``with_defaults``) and each one left unset at its value for the run's task,
+    from the run's own ``resolved`` block where it has one, else as ucgr resolves it today. Runs that
+    differ only in how a value was given (unset or set to its default) compare equal."""
+    saved = {k: v for k, v in saved.items() if k != "seeds"}
+    recorded = saved.pop("resolved", None) or {}
+    full = with_defaults(saved)
+    try:
+        today = resolve(saved_config(saved), _tasks.is_discrete(str(saved.get("env", "")))).to_dict()
+    except ConfigError:   # a setting this build does not know: the saved values as they are
+        today = {}
+    return {k: (recorded.get(k, today.get(k)) if v is None else v) for k, v in full.items()}
 
 
 def changed_settings(run_dir, cfg: Config) -> dict:
