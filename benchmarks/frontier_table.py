@@ -51,7 +51,8 @@ def cell_line(cell: Path, threshold: float = 0.5) -> dict:
         v = np.array([r.get(k, np.nan) for r in fin], float)
         return float(np.mean(v[np.isfinite(v)])) if np.isfinite(v).any() else float("nan")
     ever = sum(r.get("curriculum/eval_goals_ever_easy", 0.0) > 0 for r in fin)
-    out = {"task": settings["env"].replace("navix-", ""), "method": settings["method"]}
+    method = settings["method"] + ("-hard" if settings.get("desired") == "hard" else "")   # crl's hard-set cell
+    out = {"task": settings["env"].replace("navix-", ""), "method": method}
     for k in SETTINGS:
         v = settings.get(k)
         out[k] = cfg.get("resolved", {}).get(k, RESOLVED.get(k)) if v is None else v
