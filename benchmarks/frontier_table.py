@@ -95,12 +95,13 @@ def final_table(files) -> str:
             rows += list(csv.DictReader(fh))
     for r in rows:   # the settings that tell cells apart (plot's column, without what they resolved to)
         r["set"] = r.get("settings", "").split("resolved=")[0].strip(" ,")
-    order = list(dict.fromkeys((r["task"], r["goal"], r["set"]) for r in rows))
+    # a row per task, goal space, settings and budget (two runs of one task at 1M and 5M are two rows)
+    order = list(dict.fromkeys((r["task"], r["goal"], r["set"], r["env_steps"]) for r in rows))
     shown = any(k[2] for k in order)
     md = ["| task | goals |" + (" settings |" if shown else "") + " steps per seed | seeds | ucgr | mega | crl |",
           "|---|---|" + ("---|" if shown else "") + "---|---|---|---|---|"]
-    for task, goal, setting in order:
-        mine = [r for r in rows if (r["task"], r["goal"], r["set"]) == (task, goal, setting)]
+    for task, goal, setting, steps in order:
+        mine = [r for r in rows if (r["task"], r["goal"], r["set"], r["env_steps"]) == (task, goal, setting, steps)]
         sets = list(dict.fromkeys(r["eval_set"] for r in mine))
         cells = []
         for m in ("ucgr", "mega", "crl"):
@@ -110,7 +111,7 @@ def final_table(files) -> str:
                        not (m == "crl" and es in ("easy", "hard") and r["run"].endswith("crl-" + ({"easy", "hard"} - {es}).pop()))]
                 vals.append(f"{float(hit[0]['success_mean']):.2f}" if hit else "—")
             cells.append(" / ".join(vals))
-        md.append(f"| {task} | {goal} |" + (f" {setting} |" if shown else "") +
+        md.append(f"| {task} | {goal} |" + (f" {setting or '—'} |" if shown else "") +
                   f" {int(mine[0]['env_steps']):,} | {mine[0]['seeds']} | " + " | ".join(cells) + " |")
     return "\n".join(md)
 
