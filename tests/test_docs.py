@@ -137,3 +137,17 @@ def test_the_readme_summary_shows_only_runs_at_todays_defaults(tmp_path):
     assert mod.off_defaults(tmp_path / "ucgr") == {"ucgr_subset": (256, 16)}
     row = mod.summary_table([tmp_path]).splitlines()[2].split("|")
     assert row[2].strip() == "— / —" and "—" not in row[3]
+
+
+def test_the_layouts_the_docs_train_on_are_valid():
+    """Every maze under docs/mazes/ (run with --maze in docs/results.md) is a valid layout with the
+    evaluation sets the docs state for it."""
+    from ucgr.envs.layouts import Layout
+
+    mazes = sorted((ROOT / "docs" / "mazes").glob("*.txt"))
+    assert mazes
+    for m in mazes:
+        layout = Layout.from_text(m.read_text(), m.stem)
+        assert layout.easy and layout.hard, m.name
+    snake = Layout.from_text((ROOT / "docs" / "mazes" / "snake.txt").read_text(), "snake")
+    assert (len(snake.easy), len(snake.hard), snake.longest_goal_path()) == (24, 11, 25)
