@@ -23,6 +23,10 @@ def test_bench_writes_figures(tmp_path):
         assert r[part]["reps"] == 2 and r[part]["compile_s"] > 0, part
         assert r[part]["per_sec"] * r[part]["median_s"] == pytest.approx(n), part
     assert r["updates"]["flops_each"] > 32 * 32 * 2   # at least the first layer's matmul of the batch
-    assert 0 < r["round_shares"]["updates"] < 1 and 0 < r["round_shares"]["acting"] < 1
+    # Each part's time alone per training round, from the timed rates: the parts are timed apart and a
+    # round fuses them, so a share may exceed 1 (it did, 1.48, on a loaded machine).
+    round_s = 16 * 8 / r["train/seeds=1"]["per_sec"]
+    assert r["round_shares"]["updates"] == pytest.approx(2 / r["updates"]["per_sec"] / round_s)
+    assert r["round_shares"]["acting"] == pytest.approx(16 * 8 / r["acting"]["per_sec"] / round_s)
     assert res["memory"]["host_peak_rss_mib"] > 0
     assert r["env_steps_per_update"] == 16 * 8 / 2
