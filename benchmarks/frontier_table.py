@@ -25,7 +25,6 @@ from pathlib import Path
 import numpy as np
 
 SETTINGS = ("on_reach", "stagger", "infonce", "gamma", "mega_q_adaptive", "ucgr_subset", "ucgr_candidates")
-RESOLVED = {"infonce": "symmetric", "gamma": 0.9}   # the discrete defaults where config.json says null
 
 
 def _rows(cell: Path):
@@ -53,9 +52,11 @@ def cell_line(cell: Path, threshold: float = 0.5) -> dict:
     ever = sum(r.get("curriculum/eval_goals_ever_easy", 0.0) > 0 for r in fin)
     method = settings["method"] + ("-hard" if settings.get("desired") == "hard" else "")   # crl's hard-set cell
     out = {"task": settings["env"].replace("navix-", ""), "method": method}
+    from ucgr import rundir
+
+    resolved = rundir.effective_settings({**settings, "resolved": cfg.get("resolved")})
     for k in SETTINGS:
-        v = settings.get(k)
-        out[k] = cfg.get("resolved", {}).get(k, RESOLVED.get(k)) if v is None else v
+        out[k] = resolved.get(k)
     out.update({
         "seeds": len(seeds), "steps": int(fin[0]["env_steps"]),
         "success": f"{succ.mean():.2f} ± {succ.std():.2f}",
