@@ -3,7 +3,8 @@
 The CI checks: `crl` on pointmaze-u for 1M environment steps (about a minute here) reaches at
 least half of the easy goals, and `ucgr` on navix-empty (8x8), three seeds, all end at success >= 0.9
 within 120k steps. The slow checks: the same for `crl` on navix-empty, `crl` on pointmaze-u at 4M
-steps, and ten ucgr seeds on navix-empty. Each trains through `ucgr train` in a process of its own, compiled as a user's run is.
+steps, ten ucgr seeds on navix-empty, and `crl` moving the ant toward AntMaze-U's easy goals in 2M
+steps. Each trains through `ucgr train` in a process of its own, compiled as a user's run is.
 """
 
 import json
@@ -62,3 +63,26 @@ def test_ucgr_navix_empty_ten_seeds(tmp_path, user_environ):
                  eval_episodes=32)
     last = {r["seed"]: r["easy/success"] for r in rows if r["eval"] == 3}
     assert sum(v >= 0.9 for v in last.values()) >= 9, last
+
+
+@pytest.mark.slow
+def test_crl_moves_the_ant_toward_the_easy_goals(tmp_path, user_environ):
+    """AntMaze-U, sub-state goals, `crl` at the defaults, two seeds vmapped, 2M env steps each
+    (about 30 minutes here): every seed's mean x-y distance to the easy goals is at least 0.7 m below
+    a standing ant's (8.2 m: the ant stays near its start), and some easy goal is reached. At 2M the
+    5M runs in docs/figures/antmaze-u-5m (one seed each) were at 6.38 m (crl) and 6.60 m (ucgr)."""
+    pytest.importorskip("brax")
+    import numpy as np
+
+    from ucgr.envs.ant_maze import CELL
+    from ucgr.envs.layouts import BUILTIN
+
+    lay = BUILTIN["u"]
+    start = np.array(lay.cell_center(*lay.start, CELL))
+    standing = np.mean([np.linalg.norm(np.array(lay.cell_center(i, j, CELL)) - start) for i, j in lay.easy])
+    rows = train(tmp_path, user_environ, seeds=2, env="antmaze-u", goal="substate", method="crl",
+                 steps=2_000_000, num_evals=4, eval_episodes=32)
+    last = [r for r in rows if r["eval"] == 4]
+    assert len(last) == 2, last
+    assert all(r["easy/distance"] <= standing - 0.7 for r in last), (standing, last)
+    assert np.mean([r["easy/success"] for r in last]) > 0, last
