@@ -24,6 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ucgr import rundir
+
 SETTINGS = ("on_reach", "stagger", "infonce", "gamma", "mega_q_adaptive", "ucgr_subset", "ucgr_candidates")
 
 
@@ -52,7 +54,6 @@ def cell_line(cell: Path, threshold: float = 0.5) -> dict:
     ever = sum(r.get("curriculum/eval_goals_ever_easy", 0.0) > 0 for r in fin)
     method = settings["method"] + ("-hard" if settings.get("desired") == "hard" else "")   # crl's hard-set cell
     out = {"task": settings["env"].replace("navix-", ""), "method": method}
-    from ucgr import rundir
 
     resolved = rundir.effective_settings({**settings, "resolved": cfg.get("resolved")})
     for k in SETTINGS:
@@ -118,15 +119,14 @@ def final_table(files) -> str:
 
 
 # Settings that say how a run is logged or measured, not what it trains; and each method's own.
-RUN_KEYS = {"steps", "seed", "run_dir", "num_evals", "eval_episodes", "checkpoint_every", "keep_checkpoints",
-            "log", "devices", "desired", "maze"}
+RUN_KEYS = rundir.MEASUREMENT | {"steps", "desired", "maze"}
 
 
 def off_defaults(cell: Path) -> dict:
     """The settings a run folder trained with that differ from today's defaults for its task and
     method: {name: (run's, today's)}, both resolved (``rundir.effective_settings``); another method's
     own settings are ignored."""
-    from ucgr import config, rundir, tasks
+    from ucgr import config, tasks
 
     mine = rundir.effective_settings(rundir.read_config(cell))
     env, method = mine["env"], mine["method"]

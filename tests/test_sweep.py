@@ -339,6 +339,19 @@ def test_a_method_setting_is_a_variant_only_among_that_methods_runs(tmp_path):
         "crl", "mega (mega_kde_samples=2000)", "mega (mega_kde_samples=500)"]
 
 
+def test_how_a_run_was_evaluated_is_not_a_variant(tmp_path):
+    """Runs that differ only in how they were measured (evaluations, episodes per evaluation) are one
+    configuration in a figure; a setting that changes training still tells two apart."""
+    from ucgr.plots import find_runs, panels
+
+    rng = np.random.default_rng(0)
+    _fake_run(tmp_path, "a", "mega", "easy", [0], [1000], rng, num_evals=10, eval_episodes=32)
+    _fake_run(tmp_path, "b", "crl", "easy", [0], [1000], rng)
+    _fake_run(tmp_path, "c", "crl", "easy", [0], [1000], rng, num_evals=4, gamma=0.9)
+    easy = panels(find_runs([tmp_path]))[0]
+    assert sorted(s["label"] for s in easy["series"]) == ["crl (gamma=0.9)", "crl (gamma=0.99)", "mega (gamma=0.99)"]
+
+
 def test_a_setting_left_unset_is_the_variant_of_the_value_it_resolved_to(tmp_path):
     """Unset (the task's default) and set to the same value are one variant; an unset setting takes
     the value the run's own ``resolved`` block records; the block itself is not a setting."""

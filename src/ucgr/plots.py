@@ -51,7 +51,7 @@ METRICS = {"success": "success rate (fraction of episodes)",
            "distance": "average distance to the goal"}
 METHOD_COLORS = {"ucgr": "tab:red", "crl": "tab:blue", "mega": "tab:green"}
 _METHOD_ORDER = {"ucgr": 0, "mega": 1, "crl": 2}
-_NOT_VARIANTS = {"method", "desired", "seed", "run_dir"}
+_NOT_VARIANTS = {"method", "desired"} | rundir.MEASUREMENT
 _LINESTYLES = ("-", "--", ":", "-.")
 
 

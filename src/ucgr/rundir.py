@@ -22,6 +22,10 @@ CONFIG = "config.json"
 METRICS_JSONL = "metrics.jsonl"
 METRICS_CSV = "metrics.csv"
 SUMMARY = "summary.json"
+# Settings that say where a run is written and how it is measured or logged, not what it trains: runs
+# that differ only in them are one configuration in a figure or a table.
+MEASUREMENT = frozenset({"seed", "run_dir", "num_evals", "eval_episodes", "checkpoint_every", "keep_checkpoints",
+                         "log", "devices"})
 
 
 # ------------------------------------------------------------------------------------------------
@@ -214,6 +218,6 @@ class MetricsWriter:
             raise
 
 
-__all__ = ["CONFIG", "METRICS_JSONL", "METRICS_CSV", "SUMMARY", "write_config", "read_config", "read_run",
+__all__ = ["CONFIG", "METRICS_JSONL", "METRICS_CSV", "SUMMARY", "MEASUREMENT", "write_config", "read_config", "read_run",
            "PREDATED_DISCRETE", "RETIRED", "with_defaults", "saved_config", "changed_settings", "same_run",
            "compared_sets", "read_metrics", "MetricsWriter"]
