@@ -97,13 +97,22 @@ def final_table(files) -> str:
             rows += list(csv.DictReader(fh))
     for r in rows:   # the settings that tell cells apart (plot's column, without what they resolved to)
         r["set"] = r.get("settings", "").split("resolved=")[0].strip(" ,")
-    # a row per task, goal space, settings and budget (two runs of one task at 1M and 5M are two rows)
-    order = list(dict.fromkeys((r["task"], r["goal"], r["set"], r["env_steps"]) for r in rows))
+    # a row per task, goal space, settings and budget (two runs of one task at 1M and 5M are two rows);
+    # budgets within 5% are one (a 5M run evaluated 10 or 20 times ends at 4.98M or 4.94M)
+    budgets = {}
+    for r in rows:
+        group = budgets.setdefault((r["task"], r["goal"], r["set"]), [])
+        r["budget"] = next((b for b in group if abs(int(r["env_steps"]) - b) <= 0.05 * b), int(r["env_steps"]))
+        if r["budget"] not in group:
+            group.append(r["budget"])
+    order = list(dict.fromkeys((r["task"], r["goal"], r["set"], r["budget"]) for r in rows))
     shown = any(k[2] for k in order)
     md = ["| task | goals |" + (" settings |" if shown else "") + " steps per seed | seeds | ucgr | mega | crl |",
           "|---|---|" + ("---|" if shown else "") + "---|---|---|---|---|"]
     for task, goal, setting, steps in order:
-        mine = [r for r in rows if (r["task"], r["goal"], r["set"], r["env_steps"]) == (task, goal, setting, steps)]
+        mine = [r for r in rows if (r["task"], r["goal"], r["set"], r["budget"]) == (task, goal, setting, steps)]
+        spans = sorted({int(r["env_steps"]) for r in mine})
+        span = f"{spans[0]:,}" + (f"–{spans[-1]:,}" if len(spans) > 1 else "")
         sets = list(dict.fromkeys(r["eval_set"] for r in mine))
         cells = []
         for m in ("ucgr", "mega", "crl"):
@@ -114,7 +123,7 @@ def final_table(files) -> str:
                 vals.append(f"{float(hit[0]['success_mean']):.2f}" if hit else "—")
             cells.append(" / ".join(vals))
         md.append(f"| {task} | {goal} |" + (f" {setting or '—'} |" if shown else "") +
-                  f" {int(mine[0]['env_steps']):,} | {mine[0]['seeds']} | " + " | ".join(cells) + " |")
+                  f" {span} | {mine[0]['seeds']} | " + " | ".join(cells) + " |")
     return "\n".join(md)
 
 

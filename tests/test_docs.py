@@ -139,6 +139,25 @@ def test_the_readme_summary_shows_only_runs_at_todays_defaults(tmp_path):
     assert row[2].strip() == "— / —" and "—" not in row[3]
 
 
+def test_the_claims_table_keeps_budgets_apart_and_joins_near_equal_ones(tmp_path):
+    """``--final`` rows: one task at 1M and at 5M is two rows; runs of one 5M budget that stopped at
+    4.94M and 4.98M (10 or 20 evaluations) are one row, its span shown."""
+    import csv
+
+    mod = _frontier_table()
+    head = ["task", "goal", "eval_set", "method", "settings", "seeds", "env_steps", "run", "success_mean"]
+    rows = [("ucgr", 991232, 0.1), ("ucgr", 4984832, 0.2), ("mega", 4943872, 0.3)]
+    f = tmp_path / "final.csv"
+    with open(f, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(head)
+        for m, steps, v in rows:
+            w.writerow(["antmaze-u", "substate", "easy", m, "", 1, steps, f"antmaze-u-{m}", v])
+    lines = mod.final_table([f]).splitlines()[2:]
+    assert [ln.split("|")[3].strip() for ln in lines] == ["991,232", "4,943,872–4,984,832"]
+    assert [c.strip() for c in lines[1].split("|")[5:7]] == ["0.20", "0.30"]
+
+
 def test_the_layouts_the_docs_train_on_are_valid():
     """Every maze under docs/mazes/ (run with --maze in docs/results.md) is a valid layout with the
     evaluation sets the docs state for it."""
