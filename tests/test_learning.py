@@ -74,12 +74,10 @@ def test_crl_moves_the_ant_toward_the_easy_goals(tmp_path, user_environ):
     pytest.importorskip("brax")
     import numpy as np
 
-    from ucgr.envs.ant_maze import CELL
-    from ucgr.envs.layouts import BUILTIN
+    from ucgr.envs import make
 
-    lay = BUILTIN["u"]
-    start = np.array(lay.cell_center(*lay.start, CELL))
-    standing = np.mean([np.linalg.norm(np.array(lay.cell_center(i, j, CELL)) - start) for i, j in lay.easy])
+    task = make("antmaze-u")
+    standing = float(np.mean(np.linalg.norm(np.asarray(task.eval_goals["easy"])[:, :2] - task.start_xy, axis=1)))
     rows = train(tmp_path, user_environ, seeds=2, env="antmaze-u", goal="substate", method="crl",
                  steps=2_000_000, num_evals=4, eval_episodes=32)
     last = [r for r in rows if r["eval"] == 4]
