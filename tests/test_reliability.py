@@ -460,3 +460,34 @@ def test_yaml_and_json_config_files(reference, tmp_path, monkeypatch):
         (tmp_path / name).write_text(text)
         _train("--config", str(tmp_path / name), *extra, "--run-dir", str(reference))
         assert {k: v for k, v in got.pop().items() if k != "run_dir"} == want, name
+
+
+def test_chunks_cover_the_interval_in_near_equal_parts():
+    """A prime interval (61 rounds, the ant at some budgets) is 10 chunks, not one 61-round chunk."""
+    from ucgr.runner import _chunk_bounds
+
+    for rounds in (1, 3, 10, 28, 61, 121, 1000):
+        b = _chunk_bounds(rounds)
+        sizes = np.diff(b)
+        assert b[0] == 0 and b[-1] == rounds and len(sizes) == min(10, rounds)
+        assert sizes.min() >= 1 and sizes.max() - sizes.min() <= 1, (rounds, b)
+
+
+def test_resume_refuses_a_checkpoint_whose_steps_do_not_match_its_chunk(tiny_cfg, tmp_path):
+    """A checkpoint whose chunk number (as written by a release that chunked differently) points at
+    another round than its environment steps: a clear error, not a run resumed from the wrong round."""
+    from ucgr import checkpoint as ckpt
+    from ucgr.config import ConfigError
+
+    cfg = tiny_cfg.replace(num_evals=2, steps=256 + 2 * 3 * 128, keep_checkpoints=10)
+    d = tmp_path / "run"
+    run(cfg, progress=False, run_dir=d)
+    src = next(p for p in ckpt.all_checkpoints(d / "checkpoints") if p.name.startswith("ckpt_00001_000"))
+    with np.load(src) as z:
+        data = {k: z[k] for k in z.files}
+    data["chunks"] = np.asarray(1)
+    for p in ckpt.all_checkpoints(d / "checkpoints"):
+        p.unlink()
+    np.savez(d / "checkpoints" / "ckpt_00001_001.npz", **data)
+    with pytest.raises(ConfigError, match="environment steps per seed"):
+        run(cfg, progress=False, run_dir=d, resume=True)

@@ -46,12 +46,13 @@ def default_run_dir(cfg: Config) -> Path:
     return Path("runs") / f"{stamp}-{cfg.env}-{cfg.method}-s{cfg.seed}"
 
 
-def _chunking(rounds: int, target: int = 10) -> tuple[int, int]:
-    """Split an evaluation interval into equal chunks (for the progress bar): (chunks, rounds each)."""
-    for q in range(min(target, rounds), 0, -1):
-        if rounds % q == 0:
-            return q, rounds // q
-    return 1, rounds
+def _chunk_bounds(rounds: int, target: int = 10) -> list[int]:
+    """Round offsets that split an evaluation interval into ``min(target, rounds)`` near-equal chunks,
+    from 0 to ``rounds``: the progress bar, the stop check and a mid-interval checkpoint come at each.
+    The round count is traced, so chunks of unequal length run one compiled program (an interval of
+    a prime number of rounds is not one long chunk)."""
+    n = max(1, min(target, rounds))
+    return [q * rounds // n for q in range(n + 1)]
 
 
 class NonFiniteError(RuntimeError):
@@ -144,6 +145,16 @@ def _check_disk(cfg: Config, need_one: int, out: Path) -> str:
         raise ConfigError(f"not enough disk for the checkpoints: {line}; lower --keep-checkpoints or "
                           f"--buffer-size, or choose another --run-dir")
     return line
+
+
+def _check_position(carry, name: str, rounds: int, steps_per_round: int) -> None:
+    """A checkpoint's environment steps match the round its name says (a release that split the
+    evaluation interval into other chunks would resume from the wrong round)."""
+    steps = np.asarray(jax.device_get(carry.env_steps)).ravel()
+    if not np.all(steps == rounds * steps_per_round):
+        raise ConfigError(f"checkpoint {name} holds {int(steps[0]):,} environment steps per seed, not the "
+                          f"{rounds * steps_per_round:,} its chunk number means here (written by a release that "
+                          f"split evaluation intervals differently); remove it to resume from the one before")
 
 
 def _check_memory(cfg: Config, need: int, n_seeds: int) -> None:
@@ -241,8 +252,8 @@ def _run(cfg, seeds, progress, run_dir, resume, stop) -> RunResult:
     # The buffer holds at most the run's own transitions: a short run's checkpoints stay small.
     filled = (cfg.prefill_rounds + trainer.total_rounds) * cfg.unroll_length
     disk_line = _check_disk(cfg, ckpt.size_bound(like, filled), out)
-    n_chunks, per_chunk = _chunking(trainer.rounds_per_eval)
-    steps_per_chunk = per_chunk * cfg.steps_per_round * len(seeds)
+    bounds = _chunk_bounds(trainer.rounds_per_eval)
+    n_chunks = len(bounds) - 1
 
     result = RunResult(run_dir=out)
     e0, q0 = 0, 0
@@ -250,13 +261,15 @@ def _run(cfg, seeds, progress, run_dir, resume, stop) -> RunResult:
         carry, e0, q0, found = ckpt.load_latest(ckdir, like)
         ckpt.remove_partial(ckdir)
         carry = place(carry)
+        _check_position(carry, found.name, cfg.prefill_rounds + e0 * trainer.rounds_per_eval + bounds[q0],
+                        cfg.steps_per_round)
         with _no_space("the metrics files", out, None, out, ckdir, done_evals):
             result.rows = writer.truncate(e0)
             with open(out / "resumes.jsonl", "a") as f:
                 f.write(json.dumps({"checkpoint": found.name, "eval": e0, "chunk": q0, "changed": changed or {},
                                     "time": _dt.datetime.now().isoformat(timespec="seconds")}) + "\n")
     t_start = time.perf_counter()
-    done_steps = (cfg.prefill_rounds + (e0 * n_chunks + q0) * per_chunk) * cfg.steps_per_round * len(seeds)
+    done_steps = (cfg.prefill_rounds + e0 * trainer.rounds_per_eval + bounds[q0]) * cfg.steps_per_round * len(seeds)
     bar = tqdm(total=trainer.total_steps * len(seeds), unit="step", unit_scale=True, dynamic_ncols=True,
                disable=not progress, desc=f"{cfg.env} {cfg.method}", initial=done_steps)
     # steps done before this start count as initial, not as progress: the rate stays true on a resume
@@ -276,7 +289,9 @@ def _run(cfg, seeds, progress, run_dir, resume, stop) -> RunResult:
     for e in range(e0, cfg.num_evals):
         for q in range(q0 if e == e0 else 0, n_chunks):
             t0 = time.perf_counter()
-            carry = jax.block_until_ready(chunk(carry, e * trainer.rounds_per_eval + q * per_chunk, per_chunk, True))
+            n_rounds = bounds[q + 1] - bounds[q]
+            steps_per_chunk = n_rounds * cfg.steps_per_round * len(seeds)
+            carry = jax.block_until_ready(chunk(carry, e * trainer.rounds_per_eval + bounds[q], n_rounds, True))
             dt = time.perf_counter() - t0
             if first_update is None:
                 first_update = result.compile_time = time.perf_counter() - t_start
