@@ -373,3 +373,24 @@ def test_layout_seed_whose_start_is_the_goal_is_a_clear_error(monkeypatch):
     monkeypatch.setattr(navix_pkg, "make_navix", coincide)
     with pytest.raises(ConfigError, match="start and goal coincide"):
         tasks.build("navix-empty", layout_seed=7)
+
+
+def test_navix_goal_without_doors_keeps_cell_and_held_and_success_along_the_solution():
+    """--navix-goal cell+held drops the door flags: a 5-number goal whose success is unchanged."""
+    from ucgr.config import validate
+
+    name = "navix-keycorridor-s3r3"
+    with_doors, without = envs.make(name), envs.make(name, navix_goal="cell+held")
+    assert with_doors.goal_dim == 5 + len(nt._build(name, 0).door_cells) and without.goal_dim == 5
+    np.testing.assert_array_equal(without.eval_goals["easy"], with_doors.eval_goals["easy"][:, :5])
+    obs, _, _ = nt.replay(name, nt.solution(name))    # every observation of the scripted solution
+    full_goals = jax.vmap(with_doors.goal_of)(obs)
+    np.testing.assert_array_equal(np.asarray(jax.vmap(without.goal_of)(obs)), np.asarray(full_goals[:, :5]))
+    ok_with = jax.vmap(with_doors.success, (0, None))(obs, jnp.asarray(with_doors.eval_goals["easy"][0]))
+    ok_without = jax.vmap(without.success, (0, None))(obs, jnp.asarray(without.eval_goals["easy"][0]))
+    np.testing.assert_array_equal(np.asarray(ok_with), np.asarray(ok_without))
+    assert bool(ok_without[-1]) and not bool(ok_without[0])
+    for bad in (Config(env="pointmaze-u", navix_goal="cell+held"),
+                Config(env="navix-doorkey", goal="full", navix_goal="cell+held")):
+        with pytest.raises(ConfigError, match="only for Navix sub-state goals"):
+            validate(bad)

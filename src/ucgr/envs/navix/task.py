@@ -17,24 +17,29 @@ from ucgr.envs.navix.build import _build
 from ucgr.envs.navix.dynamics import NavixState
 from ucgr.envs.navix.features import (OBS_CODINGS, _decoder, compact_features, onehot_features,
                                       player_features)
-from ucgr.envs.navix.registry import (CHANNEL_MAX, GOAL_SPACES, NUM_ACTIONS, _spec,
+from ucgr.envs.navix.registry import (CHANNEL_MAX, GOAL_SPACES, NAVIX_GOALS, NUM_ACTIONS, _spec,
                                       default_episode_length, navix_id)
 
 
 def make_navix(name: str, goal: str = "substate", *, layout_seed: int = 0,
-               episode_length: Optional[int] = None, obs_coding: str = "compact") -> Task:
+               episode_length: Optional[int] = None, obs_coding: str = "compact",
+               goal_fields: str = "cell+held+doors") -> Task:
     """Build the Navix task ``name`` (see :func:`names`) in goal space ``goal``.
 
     ``layout_seed`` picks the one fixed layout (``PRNGKey(layout_seed)`` for Navix's reset);
     ``episode_length`` defaults to MiniGrid's value for the task (docs/navix.md);
     ``obs_coding`` is what the networks see of the grid: ``"onehot"`` (:func:`onehot_features`),
     ``"onehot+player"`` (that and :func:`player_features`), ``"compact"`` (:func:`compact_features`)
-    or ``"scaled"`` (the observation itself).
+    or ``"scaled"`` (the observation itself); ``goal_fields`` what a ``substate`` goal holds:
+    ``"cell+held+doors"`` (the player's cell, what it holds, each door's open flag) or
+    ``"cell+held"`` (without the doors, which success never compares).
     """
     if obs_coding not in OBS_CODINGS:
         raise ValueError(f"obs_coding must be one of {OBS_CODINGS}, got {obs_coding!r}")
     if goal not in GOAL_SPACES:
         raise ValueError(f"Navix goal space must be one of {GOAL_SPACES}, got {goal!r}")
+    if goal_fields not in NAVIX_GOALS:
+        raise ValueError(f"goal_fields must be one of {NAVIX_GOALS}, got {goal_fields!r}")
     _spec(name)
     if episode_length is None:
         episode_length = default_episode_length(name)
@@ -62,8 +67,12 @@ def make_navix(name: str, goal: str = "substate", *, layout_seed: int = 0,
         return jnp.sum(jnp.abs(a[..., :2] - g[..., :2]), axis=-1)
 
     if goal == "substate":
-        goal_dim = 5 + max(1, len(b.door_cells))
-        goal_of = decode
+        # The door flags make every combination of open doors a goal of its own; without them a
+        # goal is a cell and what is held, the two things success compares.
+        goal_dim = 5 + max(1, len(b.door_cells)) if goal_fields == "cell+held+doors" else 5
+
+        def goal_of(obs):
+            return decode(obs)[..., :goal_dim]
 
         def success(obs, g):
             return rule(decode(obs), g)
@@ -78,11 +87,11 @@ def make_navix(name: str, goal: str = "substate", *, layout_seed: int = 0,
 
         def xy_to_goal(xy):
             xy = jnp.asarray(xy, jnp.float32)[..., :2]
-            rest = jnp.broadcast_to(jnp.asarray(base[2:]), xy.shape[:-1] + base[2:].shape)
+            rest = jnp.broadcast_to(jnp.asarray(base[2:goal_dim]), xy.shape[:-1] + base[2:goal_dim].shape)
             return jnp.concatenate([xy, rest], axis=-1)
 
         full_distance = None
-        solved = np.asarray(jax.jit(decode)(b.solved_obs), np.float32)
+        solved = np.asarray(jax.jit(goal_of)(b.solved_obs), np.float32)
     else:
         goal_dim = obs_dim
 
