@@ -26,7 +26,8 @@ import numpy as np
 
 from ucgr import rundir
 
-SETTINGS = ("on_reach", "stagger", "infonce", "gamma", "mega_q_adaptive", "ucgr_subset", "ucgr_candidates")
+SETTINGS = ("on_reach", "stagger", "infonce", "gamma", "mega_q_adaptive", "ucgr_subset", "ucgr_candidates",
+            "updates_per_round", "navix_goal")
 
 
 def _rows(cell: Path):
@@ -57,7 +58,9 @@ def cell_line(cell: Path, threshold: float = 0.5) -> dict:
 
     resolved = rundir.effective_settings({**settings, "resolved": cfg.get("resolved")})
     for k in SETTINGS:
-        out[k] = resolved.get(k)
+        # A strategy's own setting is blank on the other methods' rows (it does not act there).
+        own = k.split("_")[0]
+        out[k] = None if own in ("ucgr", "mega") and own != settings["method"] else resolved.get(k)
     out.update({
         "seeds": len(seeds), "steps": int(fin[0]["env_steps"]),
         "success": f"{succ.mean():.2f} ± {succ.std():.2f}",
@@ -82,9 +85,10 @@ def table(folders) -> str:
     if not lines:
         return ""
     # settings every row shares are left out
-    keys = [k for k in lines[0] if k not in SETTINGS or len({str(line[k]) for line in lines}) > 1]
+    keys = [k for k in lines[0]
+            if k not in SETTINGS or len({str(line[k]) for line in lines if line[k] is not None}) > 1]
     md = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
-    md += ["| " + " | ".join(str(line[k]) for k in keys) + " |" for line in lines]
+    md += ["| " + " | ".join("—" if line[k] is None else str(line[k]) for k in keys) + " |" for line in lines]
     return "\n".join(md)
 
 
