@@ -81,7 +81,7 @@ def test_every_figure_the_docs_show_or_name_is_in_the_repository():
     root = Path(__file__).resolve().parents[1]
     text = (root / "docs" / "results.md").read_text()
     shown = [root / "docs" / p for p in re.findall(r"!\[[^\]]*\]\(([^)]+)\)", text)]
-    named = [root / p.rstrip("/") for p in re.findall(r"docs/figures/[\w./-]+", text)]
+    named = [root / p.rstrip("/") for p in re.findall(r"docs/figures/[\w./=-]+", text)]
     assert shown, "docs/results.md shows no figure"
     for p in shown + named:
         assert p.exists(), f"docs/results.md refers to {p.relative_to(root)}, which is missing"

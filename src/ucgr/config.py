@@ -15,7 +15,7 @@ from typing import Any, Optional
 from ucgr import tasks as _tasks
 from ucgr.loggers import LOGGERS
 from ucgr.errors import ConfigError, closest  # noqa: F401  (their home is ucgr.errors; here for old imports)
-from ucgr.tasks import ANT_PIPELINES, GOAL_SPACES, NAVIX_GOALS, NAVIX_OBS  # noqa: F401  (the task registry's choices)
+from ucgr.tasks import ANT_PIPELINES, GOAL_SPACES, NAVIX_GOAL_INPUTS, NAVIX_GOALS, NAVIX_OBS  # noqa: F401  (the task registry's choices)
 
 METHODS = ("ucgr", "crl", "mega")
 ENERGIES = ("l2", "dot")
@@ -48,6 +48,9 @@ class Config:
                         "every cell one-hot (onehot; +player: and the player's cell); the raw grid (scaled)", choices=NAVIX_OBS)
     navix_goal: str = _s("cell+held+doors", "Navix sub-state goal: the player's cell, what it holds and each door's "
                          "open flag, or the cell and what it holds (success never compares doors)", choices=NAVIX_GOALS)
+    navix_goal_input: str = _s("onehot", "Navix sub-state goal as the networks see it: the cell's row and column "
+                               "one-hot, the rest as it is (onehot), or the goal's numbers (raw)",
+                               choices=NAVIX_GOAL_INPUTS)
     pipeline: str = _s("spring", "antmaze: Brax physics pipeline", choices=ANT_PIPELINES)
     layout_seed: int = _s(0, "Navix: the one fixed layout, the one Navix's reset draws from PRNGKey(N)", lo=0)
     # --- run --------------------------------------------------------------------------------
@@ -347,7 +350,8 @@ def validate(cfg: Config) -> Config:
     if cfg.mega_q_cutoff is not None and int(cfg.mega_q_cutoff * cfg.mega_candidates) >= cfg.mega_candidates:
         raise ConfigError(f"mega_q_cutoff ({cfg.mega_q_cutoff}) would drop all {cfg.mega_candidates} candidates")
     # The task itself (name, goal space, maze file) is checked by the registry, also without compiling.
-    _tasks.check(cfg.env, cfg.goal, cfg.maze, cfg.sa_encoder, cfg.eval_policy, cfg.layout_seed, cfg.navix_goal)
+    _tasks.check(cfg.env, cfg.goal, cfg.maze, cfg.sa_encoder, cfg.eval_policy, cfg.layout_seed, cfg.navix_goal,
+                 cfg.navix_goal_input)
     return cfg
 
 

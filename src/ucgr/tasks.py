@@ -24,6 +24,8 @@ GOAL_SPACES = ("substate", "full")
 NAVIX_OBS = ("onehot", "onehot+player", "compact", "scaled")
 #: Navix substate goal fields (``ucgr.envs.navix.task``): with or without each door's open flag
 NAVIX_GOALS = ("cell+held+doors", "cell+held")
+#: How the networks see a Navix substate goal: the cell one-hot, or the goal's numbers as they are
+NAVIX_GOAL_INPUTS = ("onehot", "raw")
 #: Brax physics pipelines of the ant (``ucgr.envs.ant_maze``)
 ANT_PIPELINES = ("mjx", "generalized", "positional", "spring")
 
@@ -34,7 +36,7 @@ class TaskSpec:
 
     ``build(spec, goal, **options)`` returns the :class:`~ucgr.envs.base.Task`; the options are
     ``maze``, ``success_radius``, ``episode_length`` (None: the task's default), ``navix_obs``,
-    ``navix_goal`` and ``pipeline`` (a builder ignores those that do not concern it). ``episode_length`` and ``layout``
+    ``navix_goal``, ``navix_goal_input`` and ``pipeline`` (a builder ignores those that do not concern it). ``episode_length`` and ``layout``
     may be callables, evaluated only when asked (they may import the family's module).
     """
 
@@ -163,7 +165,7 @@ def distance_unit(env: str) -> str:
 
 def check(env: str, goal: str, maze: Optional[str] = None, sa_encoder: Optional[str] = None,
           eval_policy: Optional[str] = None, layout_seed: int = 0,
-          navix_goal: str = NAVIX_GOALS[0]) -> TaskSpec:
+          navix_goal: str = NAVIX_GOALS[0], navix_goal_input: str = NAVIX_GOAL_INPUTS[0]) -> TaskSpec:
     """Raise ConfigError if the task, its goal space or its maze file is unusable (nothing is built)."""
     spec = get(env)
     if goal not in spec.goal_spaces:
@@ -184,8 +186,10 @@ def check(env: str, goal: str, maze: Optional[str] = None, sa_encoder: Optional[
         raise ConfigError(f"--maze is only for {', '.join(own)} (got env {env})")
     if layout_seed and spec.family != "navix":
         raise ConfigError(f"--layout-seed is only for Navix tasks ({env} has one layout; a maze of your own: --maze)")
-    if navix_goal != NAVIX_GOALS[0] and (spec.family != "navix" or goal != "substate"):
-        raise ConfigError(f"--navix-goal {navix_goal} is only for Navix sub-state goals (got {env}, goal {goal})")
+    for flag, value, default in (("--navix-goal", navix_goal, NAVIX_GOALS[0]),
+                                 ("--navix-goal-input", navix_goal_input, NAVIX_GOAL_INPUTS[0])):
+        if value != default and (spec.family != "navix" or goal != "substate"):
+            raise ConfigError(f"{flag} {value} is only for Navix sub-state goals (got {env}, goal {goal})")
     if spec.packages_family:
         from ucgr.deps import check_family
 
@@ -200,11 +204,12 @@ def check(env: str, goal: str, maze: Optional[str] = None, sa_encoder: Optional[
 
 def build(name: str, goal: str = "substate", *, maze: Optional[str] = None, success_radius: float = 0.25,
           episode_length: int = 0, navix_obs: str = "compact", pipeline: str = "spring", layout_seed: int = 0,
-          navix_goal: str = NAVIX_GOALS[0]):
+          navix_goal: str = NAVIX_GOALS[0], navix_goal_input: str = NAVIX_GOAL_INPUTS[0]):
     """Build task ``name`` (checked first). ``episode_length=0`` keeps the task's own default."""
-    spec = check(name, goal, maze, layout_seed=layout_seed, navix_goal=navix_goal)
+    spec = check(name, goal, maze, layout_seed=layout_seed, navix_goal=navix_goal, navix_goal_input=navix_goal_input)
     return spec.build(spec, goal, maze=maze, success_radius=success_radius, episode_length=episode_length or None,
-                      navix_obs=navix_obs, pipeline=pipeline, layout_seed=layout_seed, navix_goal=navix_goal)
+                      navix_obs=navix_obs, pipeline=pipeline, layout_seed=layout_seed, navix_goal=navix_goal,
+                      navix_goal_input=navix_goal_input)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -262,12 +267,12 @@ def _ant_episode_length():
 
 
 def _navix_build(spec, goal, *, episode_length=None, navix_obs="compact", layout_seed=0,
-                 navix_goal=NAVIX_GOALS[0], **_):
+                 navix_goal=NAVIX_GOALS[0], navix_goal_input=NAVIX_GOAL_INPUTS[0], **_):
     from ucgr.envs.navix import make_navix
 
     try:
         return make_navix(spec.name, goal=goal, episode_length=episode_length, obs_coding=navix_obs,
-                          layout_seed=layout_seed, goal_fields=navix_goal)
+                          layout_seed=layout_seed, goal_fields=navix_goal, goal_input=navix_goal_input)
     except ValueError as e:   # e.g. a layout whose start and goal coincide
         raise ConfigError(str(e)) from None
 
@@ -318,6 +323,6 @@ def _load_navix_sizes():
 
 _LOADERS.append(_load_navix_sizes)
 
-__all__ = ["TaskSpec", "GOAL_SPACES", "NAVIX_OBS", "NAVIX_GOALS", "ANT_PIPELINES", "register", "unregister", "find", "known",
+__all__ = ["TaskSpec", "GOAL_SPACES", "NAVIX_OBS", "NAVIX_GOALS", "NAVIX_GOAL_INPUTS", "ANT_PIPELINES", "register", "unregister", "find", "known",
            "get", "specs", "names", "family", "families", "is_discrete", "same_eval_sets", "distance_unit",
            "check", "build", "point_maze_spec", "point_maze_builder", "navix_spec"]

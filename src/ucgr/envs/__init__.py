@@ -49,16 +49,17 @@ def check_task(cfg) -> None:
 
 def make(name: str, goal: str = "substate", *, maze: str | None = None, success_radius: float = 0.25,
          episode_length: int = 0, navix_obs: str = "compact", pipeline: str = "spring", layout_seed: int = 0,
-         navix_goal: str = "cell+held+doors") -> Task:
+         navix_goal: str = "cell+held+doors", navix_goal_input: str = "onehot") -> Task:
     """Build a task by name. ``episode_length=0`` keeps the task's own default."""
     return _registry.build(name, goal, maze=maze, success_radius=success_radius, episode_length=episode_length,
-                           navix_obs=navix_obs, pipeline=pipeline, layout_seed=layout_seed, navix_goal=navix_goal)
+                           navix_obs=navix_obs, pipeline=pipeline, layout_seed=layout_seed, navix_goal=navix_goal,
+                           navix_goal_input=navix_goal_input)
 
 
 def from_config(cfg) -> Task:
     return make(cfg.env, cfg.goal, maze=cfg.maze, success_radius=cfg.success_radius,
                 episode_length=cfg.episode_length, navix_obs=cfg.navix_obs, pipeline=cfg.pipeline,
-                layout_seed=cfg.layout_seed, navix_goal=cfg.navix_goal)
+                layout_seed=cfg.layout_seed, navix_goal=cfg.navix_goal, navix_goal_input=cfg.navix_goal_input)
 
 
 __all__ = ["Task", "TaskSpec", "TASKS", "GOAL_SPACES", "ConfigError", "register", "make", "from_config", "check_task"]

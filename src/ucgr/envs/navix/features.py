@@ -53,6 +53,19 @@ def _decoder(b: _Built):
 OBS_CODINGS = NAVIX_OBS   # one definition: the registry's (ucgr.tasks)
 
 
+def cell_onehot_goal(H: int, W: int):
+    """substate goal -> network input: the cell's row and column one-hot, the rest as it is.
+
+    A raw (row, col) pair makes psi(g) a smooth function of the coordinates, while reachability in a
+    grid with walls is not (two cells either side of a wall are far apart); one-hot cells let every
+    cell have its own embedding, as the compact observation gives the player's cell."""
+    def code(g):
+        g = jnp.asarray(g, jnp.float32)
+        cell = jnp.round(g[..., :2]).astype(jnp.int32)
+        return jnp.concatenate([jax.nn.one_hot(cell[..., 0], H), jax.nn.one_hot(cell[..., 1], W), g[..., 2:]], -1)
+    return code
+
+
 def _cell_codes(obs, H: int, W: int):
     """The integer tag, colour and state of every cell, ``(..., H * W, 3)``, from the scaled grid."""
     g = jnp.round(jnp.asarray(obs, jnp.float32).reshape(obs.shape[:-1] + (H * W, 3)) * CHANNEL_MAX)

@@ -15,15 +15,15 @@ import numpy as np
 from ucgr.envs.base import Task
 from ucgr.envs.navix.build import _build
 from ucgr.envs.navix.dynamics import NavixState
-from ucgr.envs.navix.features import (OBS_CODINGS, _decoder, compact_features, onehot_features,
-                                      player_features)
-from ucgr.envs.navix.registry import (CHANNEL_MAX, GOAL_SPACES, NAVIX_GOALS, NUM_ACTIONS, _spec,
+from ucgr.envs.navix.features import (OBS_CODINGS, _decoder, cell_onehot_goal, compact_features,
+                                      onehot_features, player_features)
+from ucgr.envs.navix.registry import (CHANNEL_MAX, GOAL_SPACES, NAVIX_GOAL_INPUTS, NAVIX_GOALS, NUM_ACTIONS, _spec,
                                       default_episode_length, navix_id)
 
 
 def make_navix(name: str, goal: str = "substate", *, layout_seed: int = 0,
                episode_length: Optional[int] = None, obs_coding: str = "compact",
-               goal_fields: str = "cell+held+doors") -> Task:
+               goal_fields: str = "cell+held+doors", goal_input: str = "onehot") -> Task:
     """Build the Navix task ``name`` (see :func:`names`) in goal space ``goal``.
 
     ``layout_seed`` picks the one fixed layout (``PRNGKey(layout_seed)`` for Navix's reset);
@@ -32,7 +32,9 @@ def make_navix(name: str, goal: str = "substate", *, layout_seed: int = 0,
     ``"onehot+player"`` (that and :func:`player_features`), ``"compact"`` (:func:`compact_features`)
     or ``"scaled"`` (the observation itself); ``goal_fields`` what a ``substate`` goal holds:
     ``"cell+held+doors"`` (the player's cell, what it holds, each door's open flag) or
-    ``"cell+held"`` (without the doors, which success never compares).
+    ``"cell+held"`` (without the doors, which success never compares); ``goal_input`` how the
+    networks see a ``substate`` goal: ``"onehot"`` (the cell's row and column one-hot, as the compact
+    input codes the player's) or ``"raw"`` (its numbers).
     """
     if obs_coding not in OBS_CODINGS:
         raise ValueError(f"obs_coding must be one of {OBS_CODINGS}, got {obs_coding!r}")
@@ -40,6 +42,8 @@ def make_navix(name: str, goal: str = "substate", *, layout_seed: int = 0,
         raise ValueError(f"Navix goal space must be one of {GOAL_SPACES}, got {goal!r}")
     if goal_fields not in NAVIX_GOALS:
         raise ValueError(f"goal_fields must be one of {NAVIX_GOALS}, got {goal_fields!r}")
+    if goal_input not in NAVIX_GOAL_INPUTS:
+        raise ValueError(f"goal_input must be one of {NAVIX_GOAL_INPUTS}, got {goal_input!r}")
     _spec(name)
     if episode_length is None:
         episode_length = default_episode_length(name)
@@ -145,7 +149,7 @@ def make_navix(name: str, goal: str = "substate", *, layout_seed: int = 0,
         start_xy=np.asarray(b.start, np.float32),
         xy_to_goal=xy_to_goal,
         obs_features=features,
-        goal_features=features if goal == "full" else None,
+        goal_features=features if goal == "full" else (cell_onehot_goal(H, W) if goal_input == "onehot" else None),
         obs_levels=np.tile(CHANNEL_MAX, H * W),
         goal_levels=np.tile(CHANNEL_MAX, H * W) if goal == "full" else None,
         notes=(f"{navix_id(name)}, one fixed layout (layout_seed={layout_seed}); one evaluation "
