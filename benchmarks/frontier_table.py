@@ -27,7 +27,7 @@ import numpy as np
 from ucgr import rundir
 
 SETTINGS = ("on_reach", "stagger", "infonce", "gamma", "mega_q_adaptive", "ucgr_subset", "ucgr_candidates",
-            "updates_per_round", "navix_goal")
+            "updates_per_round", "navix_goal", "navix_goal_input")
 
 
 def _rows(cell: Path):

@@ -412,6 +412,8 @@ def test_navix_goal_input_codes_the_cell_one_hot_and_raw_leaves_the_goal_as_it_i
     np.testing.assert_array_equal(np.stack([rows, cols], 1), np.asarray(goals[:, :2]).astype(int))
     assert (coded[:, :H].sum(1) == 1).all() and (coded[:, H:H + W].sum(1) == 1).all()
     np.testing.assert_array_equal(coded[:, H + W:], np.asarray(goals[:, 2:]))
+    both = np.asarray(envs.make(name, navix_goal_input="onehot+raw").goal_features(goals))
+    np.testing.assert_array_equal(both, np.concatenate([coded, np.asarray(goals[:, :2])], 1))
     # a saved Navix run that predates the setting trained on raw goals, and loads as such
     from ucgr import rundir
     assert rundir.with_defaults({"env": name})["navix_goal_input"] == "raw"

@@ -53,8 +53,9 @@ def _decoder(b: _Built):
 OBS_CODINGS = NAVIX_OBS   # one definition: the registry's (ucgr.tasks)
 
 
-def cell_onehot_goal(H: int, W: int):
-    """substate goal -> network input: the cell's row and column one-hot, the rest as it is.
+def cell_onehot_goal(H: int, W: int, keep_raw: bool = False):
+    """substate goal -> network input: the cell's row and column one-hot, the rest as it is (and,
+    with ``keep_raw``, the goal's own numbers after them).
 
     A raw (row, col) pair makes psi(g) a smooth function of the coordinates, while reachability in a
     grid with walls is not (two cells either side of a wall are far apart); one-hot cells let every
@@ -62,7 +63,8 @@ def cell_onehot_goal(H: int, W: int):
     def code(g):
         g = jnp.asarray(g, jnp.float32)
         cell = jnp.round(g[..., :2]).astype(jnp.int32)
-        return jnp.concatenate([jax.nn.one_hot(cell[..., 0], H), jax.nn.one_hot(cell[..., 1], W), g[..., 2:]], -1)
+        parts = [jax.nn.one_hot(cell[..., 0], H), jax.nn.one_hot(cell[..., 1], W), g[..., 2:]]
+        return jnp.concatenate(parts + ([g[..., :2]] if keep_raw else []), -1)
     return code
 
 

@@ -34,7 +34,7 @@ def make_navix(name: str, goal: str = "substate", *, layout_seed: int = 0,
     ``"cell+held+doors"`` (the player's cell, what it holds, each door's open flag) or
     ``"cell+held"`` (without the doors, which success never compares); ``goal_input`` how the
     networks see a ``substate`` goal: ``"onehot"`` (the cell's row and column one-hot, as the compact
-    input codes the player's) or ``"raw"`` (its numbers).
+    input codes the player's), ``"raw"`` (its numbers) or ``"onehot+raw"`` (both).
     """
     if obs_coding not in OBS_CODINGS:
         raise ValueError(f"obs_coding must be one of {OBS_CODINGS}, got {obs_coding!r}")
@@ -149,7 +149,7 @@ def make_navix(name: str, goal: str = "substate", *, layout_seed: int = 0,
         start_xy=np.asarray(b.start, np.float32),
         xy_to_goal=xy_to_goal,
         obs_features=features,
-        goal_features=features if goal == "full" else (cell_onehot_goal(H, W) if goal_input == "onehot" else None),
+        goal_features=features if goal == "full" else (None if goal_input == "raw" else cell_onehot_goal(H, W, goal_input == "onehot+raw")),
         obs_levels=np.tile(CHANNEL_MAX, H * W),
         goal_levels=np.tile(CHANNEL_MAX, H * W) if goal == "full" else None,
         notes=(f"{navix_id(name)}, one fixed layout (layout_seed={layout_seed}); one evaluation "
