@@ -40,7 +40,8 @@ def mix(run_dir: Path) -> list[dict]:
         filled = int(buf.count[i])
         achieved = np.asarray(buf.next_goal[i, :filled]).reshape(-1, commanded.shape[-1])
         for what, g in (("commanded", commanded[i]), ("buffer", achieved)):
-            row = {"run": run_dir.name, "method": cfg.method, "navix_goal": cfg.navix_goal, "seed": seed,
+            row = {"run": run_dir.name, "method": cfg.method, "navix_goal": cfg.navix_goal,
+                   "navix_goal_input": cfg.navix_goal_input, "seed": seed,
                    "evals": evals, "of": what, "key": g[:, 3].mean(), "ball": g[:, 4].mean()}
             row.update({f"door_{j + 1}": g[:, 5 + j].mean() for j in range(g.shape[1] - 5)})
             rows.append(row)
