@@ -257,7 +257,7 @@ def test_onehot_features_of_the_empty_start(tasks):
     after = task.step(task.step(task.reset(jax.random.PRNGKey(0)), jnp.asarray(R))[0], jnp.asarray(R))[0]
     assert np.asarray(task.obs_features(after.obs)).reshape(8, 8, 21)[1, 1, 17 + 2] == 1   # facing west
     assert tasks["navix-empty", "full"].goal_features is not None
-    assert envs.make("navix-empty", "substate", navix_goal_input="raw").goal_features is None   # as they are
+    assert task.goal_features is None                          # substate goals go in as they are
     scaled = envs.make("navix-empty", "substate", navix_obs="scaled")
     assert scaled.obs_features is None
 
@@ -392,7 +392,7 @@ def test_navix_goal_without_doors_keeps_cell_and_held_and_success_along_the_solu
     assert bool(ok_without[-1]) and not bool(ok_without[0])
     for bad in (Config(env="pointmaze-u", navix_goal="cell+held"),
                 Config(env="navix-doorkey", goal="full", navix_goal="cell+held"),
-                Config(env="pointmaze-u", navix_goal_input="raw")):
+                Config(env="pointmaze-u", navix_goal_input="onehot")):
         with pytest.raises(ConfigError, match="only for Navix sub-state goals"):
             validate(bad)
 
@@ -400,7 +400,7 @@ def test_navix_goal_without_doors_keeps_cell_and_held_and_success_along_the_solu
 def test_navix_goal_input_codes_the_cell_one_hot_and_raw_leaves_the_goal_as_it_is():
     """--navix-goal-input: what the networks see of a substate goal (success and the goal itself unchanged)."""
     name = "navix-keycorridor-s3r3"
-    onehot, raw = envs.make(name), envs.make(name, navix_goal_input="raw")
+    onehot, raw = envs.make(name, navix_goal_input="onehot"), envs.make(name)
     assert raw.goal_features is None
     obs, _, _ = nt.replay(name, nt.solution(name))
     goals = jax.vmap(onehot.goal_of)(obs)
@@ -414,11 +414,7 @@ def test_navix_goal_input_codes_the_cell_one_hot_and_raw_leaves_the_goal_as_it_i
     np.testing.assert_array_equal(coded[:, H + W:], np.asarray(goals[:, 2:]))
     both = np.asarray(envs.make(name, navix_goal_input="onehot+raw").goal_features(goals))
     np.testing.assert_array_equal(both, np.concatenate([coded, np.asarray(goals[:, :2])], 1))
-    # a saved Navix run that predates the setting trained on raw goals, and loads as such
-    from ucgr import rundir
-    assert rundir.with_defaults({"env": name})["navix_goal_input"] == "raw"
-    assert rundir.with_defaults({"env": name, "navix_goal_input": "onehot"})["navix_goal_input"] == "onehot"
     # the learner feeds the coded goal to the networks
     from ucgr.loop import make_train
-    tr = make_train(Config(env=name))
+    tr = make_train(Config(env=name, navix_goal_input="onehot"))
     assert tr.learner._goal_in(jnp.asarray(goals)).shape == coded.shape

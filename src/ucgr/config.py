@@ -48,8 +48,8 @@ class Config:
                         "every cell one-hot (onehot; +player: and the player's cell); the raw grid (scaled)", choices=NAVIX_OBS)
     navix_goal: str = _s("cell+held+doors", "Navix sub-state goal: the player's cell, what it holds and each door's "
                          "open flag, or the cell and what it holds (success never compares doors)", choices=NAVIX_GOALS)
-    navix_goal_input: str = _s("onehot", "Navix sub-state goal as the networks see it: the cell's row and column "
-                               "one-hot, the rest as it is (onehot), the goal's numbers (raw), or both (onehot+raw)",
+    navix_goal_input: str = _s("raw", "Navix sub-state goal as the networks see it: its numbers (raw), the cell's "
+                               "row and column one-hot and the rest as it is (onehot), or both (onehot+raw)",
                                choices=NAVIX_GOAL_INPUTS)
     pipeline: str = _s("spring", "antmaze: Brax physics pipeline", choices=ANT_PIPELINES)
     layout_seed: int = _s(0, "Navix: the one fixed layout, the one Navix's reset draws from PRNGKey(N)", lo=0)

@@ -58,8 +58,6 @@ def read_run(run_dir) -> tuple[dict, list] | None:
 # Settings whose default for discrete (Navix) tasks changed what a run does when they were added:
 # a saved Navix run that predates one of them ran with this value, not with today's default.
 PREDATED_DISCRETE = {"sa_encoder": "concat", "actor_random_goals": 0.0}
-# The same for the Navix family alone (its goals' network input, one-hot cells since this was added).
-PREDATED_NAVIX = {"navix_goal_input": "raw"}
 
 # Settings that older runs saved and ucgr no longer has (MEGA's shared pool).
 RETIRED = ("mega_pool",)
@@ -69,11 +67,8 @@ def with_defaults(saved: dict) -> dict:
     """A run's saved settings with the ones it predates (added to ucgr later) at the value it ran
     with: their defaults, except ``PREDATED_DISCRETE`` for runs of a discrete-action task (Navix)."""
     out = {**Config().to_dict(), **saved}
-    env = str(saved.get("env", ""))
-    if _tasks.is_discrete(env):
+    if _tasks.is_discrete(str(saved.get("env", ""))):
         out.update({k: v for k, v in PREDATED_DISCRETE.items() if k not in saved})
-    if _tasks.family(env) == "navix":
-        out.update({k: v for k, v in PREDATED_NAVIX.items() if k not in saved})
     return out
 
 

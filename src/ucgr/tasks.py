@@ -24,8 +24,8 @@ GOAL_SPACES = ("substate", "full")
 NAVIX_OBS = ("onehot", "onehot+player", "compact", "scaled")
 #: Navix substate goal fields (``ucgr.envs.navix.task``): with or without each door's open flag
 NAVIX_GOALS = ("cell+held+doors", "cell+held")
-#: How the networks see a Navix substate goal: the cell one-hot, or the goal's numbers as they are
-NAVIX_GOAL_INPUTS = ("onehot", "raw", "onehot+raw")
+#: How the networks see a Navix substate goal: its numbers as they are, the cell one-hot, or both
+NAVIX_GOAL_INPUTS = ("raw", "onehot", "onehot+raw")
 #: Brax physics pipelines of the ant (``ucgr.envs.ant_maze``)
 ANT_PIPELINES = ("mjx", "generalized", "positional", "spring")
 

@@ -23,7 +23,7 @@ from ucgr.envs.navix.registry import (CHANNEL_MAX, GOAL_SPACES, NAVIX_GOAL_INPUT
 
 def make_navix(name: str, goal: str = "substate", *, layout_seed: int = 0,
                episode_length: Optional[int] = None, obs_coding: str = "compact",
-               goal_fields: str = "cell+held+doors", goal_input: str = "onehot") -> Task:
+               goal_fields: str = "cell+held+doors", goal_input: str = "raw") -> Task:
     """Build the Navix task ``name`` (see :func:`names`) in goal space ``goal``.
 
     ``layout_seed`` picks the one fixed layout (``PRNGKey(layout_seed)`` for Navix's reset);
@@ -33,8 +33,8 @@ def make_navix(name: str, goal: str = "substate", *, layout_seed: int = 0,
     or ``"scaled"`` (the observation itself); ``goal_fields`` what a ``substate`` goal holds:
     ``"cell+held+doors"`` (the player's cell, what it holds, each door's open flag) or
     ``"cell+held"`` (without the doors, which success never compares); ``goal_input`` how the
-    networks see a ``substate`` goal: ``"onehot"`` (the cell's row and column one-hot, as the compact
-    input codes the player's), ``"raw"`` (its numbers) or ``"onehot+raw"`` (both).
+    networks see a ``substate`` goal: ``"raw"`` (its numbers), ``"onehot"`` (the cell's row and column
+    one-hot, as the compact input codes the player's) or ``"onehot+raw"`` (both).
     """
     if obs_coding not in OBS_CODINGS:
         raise ValueError(f"obs_coding must be one of {OBS_CODINGS}, got {obs_coding!r}")
