@@ -15,7 +15,8 @@ from typing import Any, Optional
 from ucgr import tasks as _tasks
 from ucgr.loggers import LOGGERS
 from ucgr.errors import ConfigError, closest  # noqa: F401  (their home is ucgr.errors; here for old imports)
-from ucgr.tasks import ANT_PIPELINES, GOAL_SPACES, NAVIX_GOAL_INPUTS, NAVIX_GOALS, NAVIX_OBS  # noqa: F401  (the task registry's choices)
+from ucgr.tasks import (ANT_PIPELINES, GOAL_SPACES, NAVIX_GOAL_INPUTS, NAVIX_GOALS,  # noqa: F401  (the registry's
+                        NAVIX_OBS)                                                  # choices)
 
 METHODS = ("ucgr", "crl", "mega")
 ENERGIES = ("l2", "dot")

@@ -36,8 +36,9 @@ class TaskSpec:
 
     ``build(spec, goal, **options)`` returns the :class:`~ucgr.envs.base.Task`; the options are
     ``maze``, ``success_radius``, ``episode_length`` (None: the task's default), ``navix_obs``,
-    ``navix_goal``, ``navix_goal_input`` and ``pipeline`` (a builder ignores those that do not concern it). ``episode_length`` and ``layout``
-    may be callables, evaluated only when asked (they may import the family's module).
+    ``navix_goal``, ``navix_goal_input`` and ``pipeline`` (a builder ignores those that do not concern
+    it). ``episode_length`` and ``layout`` may be callables, evaluated only when asked (they may import
+    the family's module).
     """
 
     name: str
@@ -323,6 +324,7 @@ def _load_navix_sizes():
 
 _LOADERS.append(_load_navix_sizes)
 
-__all__ = ["TaskSpec", "GOAL_SPACES", "NAVIX_OBS", "NAVIX_GOALS", "NAVIX_GOAL_INPUTS", "ANT_PIPELINES", "register", "unregister", "find", "known",
+__all__ = ["TaskSpec", "GOAL_SPACES", "NAVIX_OBS", "NAVIX_GOALS", "NAVIX_GOAL_INPUTS", "ANT_PIPELINES",
+           "register", "unregister", "find", "known",
            "get", "specs", "names", "family", "families", "is_discrete", "same_eval_sets", "distance_unit",
            "check", "build", "point_maze_spec", "point_maze_builder", "navix_spec"]

@@ -149,7 +149,8 @@ def make_navix(name: str, goal: str = "substate", *, layout_seed: int = 0,
         start_xy=np.asarray(b.start, np.float32),
         xy_to_goal=xy_to_goal,
         obs_features=features,
-        goal_features=features if goal == "full" else (None if goal_input == "raw" else cell_onehot_goal(H, W, goal_input == "onehot+raw")),
+        goal_features=features if goal == "full" else (
+            None if goal_input == "raw" else cell_onehot_goal(H, W, keep_raw=goal_input == "onehot+raw")),
         obs_levels=np.tile(CHANNEL_MAX, H * W),
         goal_levels=np.tile(CHANNEL_MAX, H * W) if goal == "full" else None,
         notes=(f"{navix_id(name)}, one fixed layout (layout_seed={layout_seed}); one evaluation "
