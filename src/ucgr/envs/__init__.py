@@ -49,7 +49,7 @@ def check_task(cfg) -> None:
 
 def make(name: str, goal: str = "substate", *, maze: str | None = None, success_radius: float = 0.25,
          episode_length: int = 0, navix_obs: str = "compact", pipeline: str = "spring", layout_seed: int = 0,
-         navix_goal: str = "cell+held+doors", navix_goal_input: str = "raw") -> Task:
+         navix_goal: str = _registry.NAVIX_GOALS[0], navix_goal_input: str = _registry.NAVIX_GOAL_INPUTS[0]) -> Task:
     """Build a task by name. ``episode_length=0`` keeps the task's own default."""
     return _registry.build(name, goal, maze=maze, success_radius=success_radius, episode_length=episode_length,
                            navix_obs=navix_obs, pipeline=pipeline, layout_seed=layout_seed, navix_goal=navix_goal,

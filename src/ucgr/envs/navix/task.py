@@ -23,7 +23,7 @@ from ucgr.envs.navix.registry import (CHANNEL_MAX, GOAL_SPACES, NAVIX_GOAL_INPUT
 
 def make_navix(name: str, goal: str = "substate", *, layout_seed: int = 0,
                episode_length: Optional[int] = None, obs_coding: str = "compact",
-               goal_fields: str = "cell+held+doors", goal_input: str = "raw") -> Task:
+               goal_fields: str = NAVIX_GOALS[0], goal_input: str = NAVIX_GOAL_INPUTS[0]) -> Task:
     """Build the Navix task ``name`` (see :func:`names`) in goal space ``goal``.
 
     ``layout_seed`` picks the one fixed layout (``PRNGKey(layout_seed)`` for Navix's reset);
