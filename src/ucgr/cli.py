@@ -308,6 +308,8 @@ def _split(values) -> list[str]:
 @click.option("--goal", "goals", multiple=True, help="goal spaces (default: substate)")
 @click.option("--seeds", type=click.IntRange(min=1), default=None,
               help="seeds per cell, trained together vmapped (default: the suite's, else 1)")
+@click.option("--first-seed", type=click.IntRange(min=0), default=0, show_default=True,
+              help="the cells' seeds are FIRST..FIRST+SEEDS-1: more seeds for a grid, pooled by `ucgr plot`")
 @click.option("--set", "sets", multiple=True, metavar="KEY=V1,V2",
               help="a setting for every cell; several values make one more grid axis (repeatable)")
 @click.option("--config", "config_file", type=str, default=None, help="TOML/YAML/JSON file of shared settings")
@@ -321,7 +323,7 @@ def _split(values) -> list[str]:
               help="draw the figures and the table into OUT/figures at the end")
 @click.option("--dry-run", is_flag=True, help="list the cells and exit")
 @click.option("--quiet", is_flag=True, help="no progress bars")
-def sweep(suite, scale, envs_, methods, goals, seeds, sets, config_file, out, jobs, fast_compile, do_plot, dry_run,
+def sweep(suite, scale, envs_, methods, goals, seeds, first_seed, sets, config_file, out, jobs, fast_compile, do_plot, dry_run,
           quiet):
     """Train a grid of tasks × methods × goal spaces × settings, each cell's seeds vmapped together.
 
@@ -342,7 +344,7 @@ def sweep(suite, scale, envs_, methods, goals, seeds, sets, config_file, out, jo
     envs_, methods, goals = _split(envs_), _split(methods), _split(goals)
     if suite:
         cells, sc = sw.suite_cells(suite, scale, tasks=envs_, methods=methods, goals=goals, seeds=seeds,
-                                   overrides=overrides, grid=grid)
+                                   overrides=overrides, grid=grid, seed0=first_seed)
         fast = sc.fast_compile if fast_compile is None else fast_compile
         jobs = jobs or sc.jobs
         out = Path(out or f"sweeps/{suite}-{scale}")
@@ -350,7 +352,7 @@ def sweep(suite, scale, envs_, methods, goals, seeds, sets, config_file, out, jo
         if not envs_:
             raise ConfigError("ucgr sweep needs --suite NAME or --env TASK[,TASK...]")
         cells = sw.expand(envs_, methods or ["crl", "ucgr", "mega"], goals or ["substate"], seeds or 1,
-                          overrides, grid)
+                          overrides, grid, seed0=first_seed)
         fast = bool(fast_compile)
         jobs = jobs or 1
         out = Path(out or "sweeps/custom")

@@ -18,7 +18,7 @@ from ucgr.errors import ConfigError, closest  # noqa: F401  (their home is ucgr.
 from ucgr.tasks import (ANT_PIPELINES, GOAL_SPACES, NAVIX_GOAL_INPUTS, NAVIX_GOALS,  # noqa: F401  (the registry's
                         NAVIX_OBS)                                                  # choices)
 
-METHODS = ("ucgr", "crl", "mega")
+METHODS = ("ucgr", "crl", "mega", "achieved")
 ENERGIES = ("l2", "dot")
 EVAL_SETS = ("easy", "hard")
 UCGR_CANDIDATES = ("batch", "buffer")

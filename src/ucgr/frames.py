@@ -14,7 +14,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 _SCORE_LABEL = {"ucgr": "MinLSE S(g) (low = chosen)", "mega": "KDE log-density (low = chosen)",
-                "crl": "-log density of the desired goals"}
+                "crl": "-log density of the desired goals", "achieved": "none (uniform over achieved goals)"}
 
 
 def _draw_walls(ax, layout, size):

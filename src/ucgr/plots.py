@@ -49,8 +49,8 @@ def training_curves(rows: list[dict], path: Path, title: str = ""):
 METRICS = {"success": "success rate (fraction of episodes)",
            "maintenance": "goal maintenance (fraction of steps at the goal)",
            "distance": "average distance to the goal"}
-METHOD_COLORS = {"ucgr": "tab:red", "crl": "tab:blue", "mega": "tab:green"}
-_METHOD_ORDER = {"ucgr": 0, "mega": 1, "crl": 2}
+METHOD_COLORS = {"ucgr": "tab:red", "crl": "tab:blue", "mega": "tab:green", "achieved": "tab:gray"}
+_METHOD_ORDER = {"ucgr": 0, "mega": 1, "achieved": 2, "crl": 3}
 _NOT_VARIANTS = {"method", "desired"} | rundir.MEASUREMENT
 _LINESTYLES = ("-", "--", ":", "-.")
 

@@ -131,7 +131,7 @@ def expand(tasks: Sequence[str], methods: Sequence[str], goals: Sequence[str] = 
 
 
 def suite_cells(suite: str, scale: str, *, tasks=None, methods=None, goals=None, seeds: int | None = None,
-                overrides: dict | None = None, grid: dict | None = None, check: bool = True):
+                overrides: dict | None = None, grid: dict | None = None, check: bool = True, seed0: int = 0):
     """The cells of a named suite at a scale (optionally restricted to some of its tasks, methods, goals)."""
     from ucgr import suites
 
@@ -152,7 +152,7 @@ def suite_cells(suite: str, scale: str, *, tasks=None, methods=None, goals=None,
     given = set(overrides or {}) | set(grid or {})
     st = None if "steps" in given else dict(sc.steps)
     cells = expand(pick(tasks, s.tasks, "task"), pick(methods, s.methods, "method"), pick(goals, s.goals, "goal space"),
-                   seeds or sc.seeds, base, grid, st, check=check)
+                   seeds or sc.seeds, base, grid, st, seed0=seed0, check=check)
     return cells, sc
 
 

@@ -7,6 +7,7 @@ pool is and how it is scored:
 
 - crl: the task's desired goals, all scored equal, subset 1 -> uniform over the desired set;
 - ucgr: the last critic batch's positive goals, scored by MinLSE S(g) (a column logsumexp);
+- achieved: a fresh uniform sample of the buffer's achieved goals, all equal (the control);
 
 MEGA instead keeps each environment's own fresh candidates (see mega.py) and overrides ``propose``.
 After the random prefill, ``warm`` restarts the strategy from the prefill's achieved goals, so the
@@ -67,7 +68,7 @@ def select(goals, scores, key, num_envs: int, subset: int):
 
 def make(cfg, task, learner) -> GoalStrategy:
     from ucgr.config import resolve
-    from ucgr.goals import crl, mega, ucgr
+    from ucgr.goals import achieved, crl, mega, ucgr
 
     cfg = resolve(cfg, task.discrete)   # the task's defaults of the settings left unset (e.g. ucgr_subset)
-    return {"crl": crl.make, "ucgr": ucgr.make, "mega": mega.make}[cfg.method](cfg, task, learner)
+    return {"crl": crl.make, "ucgr": ucgr.make, "mega": mega.make, "achieved": achieved.make}[cfg.method](cfg, task, learner)
