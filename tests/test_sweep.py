@@ -219,6 +219,7 @@ def _fake_run(root, name, method, desired, seeds, steps, rng, env="pointmaze-u",
 
 
 def test_plot_mean_and_std_match_numpy(tmp_path):
+    from ucgr import stats
     from ucgr.plots import draw_figure, find_runs, report
 
     rng = np.random.default_rng(0)
@@ -236,18 +237,23 @@ def test_plot_mean_and_std_match_numpy(tmp_path):
             ax = p["ax"]
             labels = [ln.get_label() for ln in ax.lines]
             assert sorted(labels) == ["crl", "mega", "ucgr"]  # one curve per method, crl of the panel's own set
-            bands = ax.collections
-            assert len(bands) == len(ax.lines) == 3
-            for line, band, s in zip(ax.lines, bands, p["series"]):
+            # per series: the mean ± std band (clipped to [0, 1] for a rate), then the IQM's 95% interval
+            bands, iqm_bands = ax.collections[0::2], ax.collections[1::2]
+            assert len(bands) == len(iqm_bands) == len(ax.lines) == 3
+            for line, band, iqm_band, s in zip(ax.lines, bands, iqm_bands, p["series"]):
                 key = s["method"] if s["method"] != "crl" else f"crl-{p['eval_set']}"
                 vals = np.array([[truth[key][(p["eval_set"], metric, x, sd)] for sd in seeds] for x in steps])
                 np.testing.assert_allclose(line.get_xdata(), steps)
                 np.testing.assert_allclose(line.get_ydata(), vals.mean(1), rtol=1e-12)
-                verts = band.get_paths()[0].vertices
                 lo, hi = vals.mean(1) - vals.std(1), vals.mean(1) + vals.std(1)
-                for x, a, b in zip(steps, lo, hi):
-                    ys = verts[np.isclose(verts[:, 0], x), 1]
-                    assert np.isclose(ys.min(), a) and np.isclose(ys.max(), b)
+                if metric != "distance":
+                    lo, hi = np.clip(lo, 0, 1), np.clip(hi, 0, 1)
+                ci = np.array([stats.bootstrap_ci(v) for v in vals])
+                for b, (want_lo, want_hi) in ((band, (lo, hi)), (iqm_band, (ci[:, 0], ci[:, 1]))):
+                    verts = b.get_paths()[0].vertices
+                    for x, a, c in zip(steps, want_lo, want_hi):
+                        ys = verts[np.isclose(verts[:, 0], x), 1]
+                        assert np.isclose(ys.min(), a) and np.isclose(ys.max(), c)
             assert ax.get_xlabel().startswith("environment steps") and ax.get_ylabel() and ax.get_title()
         assert fig.legends
         import matplotlib.pyplot as plt

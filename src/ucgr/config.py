@@ -22,6 +22,7 @@ METHODS = ("ucgr", "crl", "mega", "achieved")
 ENERGIES = ("l2", "dot")
 EVAL_SETS = ("easy", "hard")
 UCGR_CANDIDATES = ("batch", "buffer")
+UCGR_ROWS = ("batch", "start")
 SA_ENCODERS = ("concat", "heads")
 ON_REACH = ("stay", "explore", "next")
 
@@ -112,6 +113,9 @@ class Config:
                        "spread over time instead of all at once")
     # --- goal strategies --------------------------------------------------------------------
     ucgr_candidates: str = _s("batch", "ucgr: score the last critic batch's positives, or a fresh buffer sample", choices=UCGR_CANDIDATES)
+    ucgr_rows: str = _s("batch", "ucgr: the rows MinLSE's logsumexp runs over: the critic batch's state-action pairs "
+                        "(eq. 8), or the task's start states with every (discrete) or uniform random actions "
+                        "(docs/minlse.md)", choices=UCGR_ROWS)
     ucgr_subset: Optional[int] = _s(None, "ucgr: candidates each starting environment takes the argmin over (the "
                                     "batch size: every env commands the batch's single argmin g*) (default: "
                                     f"{_per_family('ucgr_subset')}, at most the batch size)", lo=1)

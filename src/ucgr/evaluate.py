@@ -60,14 +60,17 @@ def goal_diversity(goals, valid):
     return jnp.sum(new).astype(jnp.float32), jnp.max(counts) / jnp.maximum(n, 1)
 
 
-def rank_correlation(x, y):
+def rank_correlation(x, y, mask=None):
     """Spearman's rank correlation of two (N,) arrays, ties given their average rank; NaN where
-    either is constant (e.g. crl's equal scores)."""
+    either is constant (e.g. crl's equal scores). With ``mask`` (N,) bool, over the masked entries only."""
+    m = jnp.ones(x.shape[0], jnp.float32) if mask is None else mask.astype(jnp.float32)
+    n = jnp.sum(m)
+
     def ranks(v):
-        less = jnp.sum(v[None, :] < v[:, None], axis=1)
-        equal = jnp.sum(v[None, :] == v[:, None], axis=1)
+        less = jnp.sum(m[None, :] * (v[None, :] < v[:, None]), axis=1)
+        equal = jnp.sum(m[None, :] * (v[None, :] == v[:, None]), axis=1)
         return less + 0.5 * (equal - 1)
 
-    rx, ry = ranks(x) - (x.shape[0] - 1) / 2, ranks(y) - (y.shape[0] - 1) / 2
+    rx, ry = (ranks(x) - (n - 1) / 2) * m, (ranks(y) - (n - 1) / 2) * m
     den = jnp.sqrt(jnp.sum(rx ** 2) * jnp.sum(ry ** 2))
     return jnp.where(den > 0, jnp.sum(rx * ry) / jnp.where(den > 0, den, 1.0), jnp.nan)

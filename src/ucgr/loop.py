@@ -90,6 +90,9 @@ class Trainer:
         if lay is not None:
             for (i, j) in lay.goal_cells:
                 self.goal_cell_mask[i * lay.width + j] = True
+        # Shortest 4-connected path from the start to each cell (-1: a wall, unreachable): what a
+        # score that sees distance from the start should track (curriculum/score_start_dist_corr).
+        self.start_dist = jnp.asarray(lay.bfs_distance().ravel() if lay is not None else -np.ones(1), jnp.float32)
         self.start_xy = jnp.asarray(task.start_xy if task.start_xy is not None else np.zeros(2), jnp.float32)
         self.picture_xy = self._picture_grid()
         # Evaluation: where the two sets are one (Navix), evaluate once and report it under both names;
@@ -349,6 +352,7 @@ class Trainer:
         achieved = replay.sample_goals(c.buffer, k_pic, PICTURE_ACHIEVED)
         frontier = self._frontier(c, achieved, k_pic)
         metrics["curriculum/score_visits_corr"] = frontier["corr"]
+        metrics["curriculum/score_start_dist_corr"] = frontier["start_corr"]
         mask = jnp.asarray(self.goal_cell_mask)
         metrics["curriculum/coverage"] = jnp.sum(c.visited & mask) / jnp.maximum(jnp.sum(mask), 1)
         # Exploration or learning? How often commanded goals are reached, how much of training is spent
@@ -386,7 +390,8 @@ class Trainer:
     def _frontier(self, c: Carry, achieved, key):
         """Does the strategy's score see the frontier? Up to FRONTIER candidates of its pool, their
         scores, how many of the ``achieved`` buffer goals share each one's cell, and the rank
-        correlation of the two (positive: a low score marks a rarely visited cell)."""
+        correlation of the two (positive: a low score marks a rarely visited cell); and of the scores
+        with each cell's shortest-path distance from the start (negative: a low score marks a far cell)."""
         goals = c.strat.goals.reshape(-1, c.strat.goals.shape[-1])
         scores = c.strat.scores.reshape(-1)
         pick = jax.random.choice(jax.random.fold_in(key, 1), goals.shape[0], (min(FRONTIER, goals.shape[0]),),
@@ -394,8 +399,10 @@ class Trainer:
         goals, scores = goals[pick], scores[pick]
         per_cell = jax.ops.segment_sum(jnp.ones(achieved.shape[0]), self._cell_index(self.task.goal_xy(achieved)),
                                        num_segments=self.num_cells)
-        visits = per_cell[self._cell_index(self.task.goal_xy(goals))]
-        return {"scores": scores, "visits": visits, "corr": evaluation.rank_correlation(scores, visits)}
+        cells = self._cell_index(self.task.goal_xy(goals))
+        visits, dist = per_cell[cells], self.start_dist[cells]
+        return {"scores": scores, "visits": visits, "corr": evaluation.rank_correlation(scores, visits),
+                "start_corr": evaluation.rank_correlation(scores, dist, dist >= 0)}
 
     def _picture(self, c: Carry, achieved):
         """What the curriculum looked like: achieved goals, recent commands, the strategy's score."""

@@ -7,6 +7,11 @@ By default the candidates are the positive goals of the critic batch the update 
 their scores are that batch's logits-matrix columns, so selection costs no extra forward pass.
 With ``ucgr_candidates=buffer`` the candidates are a fresh uniform sample of achieved goals from
 the buffer, scored against the same batch's phi(s, a).
+
+With ``ucgr_rows=start`` the logsumexp runs over rows drawn from the task's start states instead
+(every action where actions are discrete, uniform random ones otherwise): over buffer rows the
+optimal critic makes eq. 8 flat in g, over start rows it tends to log p(g | start) / p(g), low for
+goals far from the start (docs/minlse.md). A hypothesis beside eq. 8, not in its place.
 """
 
 from __future__ import annotations
@@ -32,16 +37,43 @@ def minlse_scores(sa_repr, g_repr, kind: str):
     return jax.nn.logsumexp(energy(sa_repr, g_repr, kind), axis=0)
 
 
+def start_rows(task, learner, key, n: int):
+    """(obs, action) rows at the task's start states: every action for each of ``n // A`` starts
+    where actions are discrete, else ``n`` starts with uniform random actions."""
+    if task.discrete:
+        a = task.action_dim
+        starts = max(1, n // a)
+        obs = jax.vmap(task.reset)(jax.random.split(key, starts)).obs
+        return jnp.repeat(obs, a, axis=0), jnp.tile(jnp.arange(a), starts)
+    k_reset, k_act = jax.random.split(key)
+    obs = jax.vmap(task.reset)(jax.random.split(k_reset, n)).obs
+    return obs, learner.random_action(k_act, n)
+
+
 def make(cfg, task, learner) -> GoalStrategy:
     k = cfg.batch_size
+    from_start = cfg.ucgr_rows == "start"
+    # A fixed start (Navix) needs one copy of its rows; a noisy one (mazes) a batch of them.
+    n_rows = task.action_dim if task.discrete else k
+
+    def rows_repr(critic, key):
+        obs, act = start_rows(task, learner, key, n_rows)
+        return learner.encode_sa(critic, obs, act)
 
     def init(key, start_goals):
         idx = jnp.arange(k) % start_goals.shape[0]
-        return Pool(start_goals[idx], jnp.zeros(k), jnp.zeros((k, cfg.repr_dim)))
+        return Pool(start_goals[idx], jnp.zeros(k), jnp.zeros((n_rows if from_start else k, cfg.repr_dim)))
 
     def refresh(state, ctx, key, round_index):
-        sa = ctx.side["sa_repr"]
+        if from_start:
+            k_rows, key = jax.random.split(key)
+            sa = rows_repr(ctx.learner.critic, k_rows)
+        else:
+            sa = ctx.side["sa_repr"]
         if cfg.ucgr_candidates == "batch":
+            if from_start:
+                g = learner.encode_g(ctx.learner.critic, ctx.batch.goal)
+                return Pool(ctx.batch.goal, minlse_scores(sa, g, cfg.energy), sa)
             return Pool(ctx.batch.goal, ctx.side["column_lse"], sa)
         goals = replay.sample_goals(ctx.buffer, key, k)
         return Pool(goals, minlse_scores(sa, learner.encode_g(ctx.learner.critic, goals), cfg.energy), sa)
