@@ -6,6 +6,8 @@
     python benchmarks/frontier_table.py --update docs/results.md   # every marked table regenerated
     python benchmarks/frontier_table.py --final docs/figures/pointmaze-u/final.csv ...   # the claims' table
     python benchmarks/frontier_table.py --summary docs/figures/navix-cpu-next ...   # the README's table
+    python benchmarks/frontier_table.py --claims DIR ...   # the claims' verdicts (ucgr.verdicts)
+    python benchmarks/frontier_table.py --corr DIR ...     # what the curricula's scores track
 
 One row per run folder (a sweep cell: its seeds together): the settings that differ between the
 rows, final success (mean ± std over seeds), how many seeds reached 0.5, the mean env steps to a
@@ -131,65 +133,19 @@ def final_table(files) -> str:
     return "\n".join(md)
 
 
-# Settings that say how a run is logged or measured, not what it trains; and each method's own.
-RUN_KEYS = rundir.MEASUREMENT | {"steps", "desired", "maze"}
-
-
-def off_defaults(cell: Path) -> dict:
-    """The settings a run folder trained with that differ from today's defaults for its task and
-    method: {name: (run's, today's)}, both resolved (``rundir.effective_settings``); another method's
-    own settings are ignored."""
-    from ucgr import config, tasks
-
-    mine = rundir.effective_settings(rundir.read_config(cell))
-    env, method = mine["env"], mine["method"]
-    today = config.resolve(config.Config(env=env, goal=mine["goal"], method=method),
-                           tasks.is_discrete(env)).to_dict()
-    own = {m + "_" for m in ("ucgr", "mega") if m != method}
-    return {k: (v, today[k]) for k, v in mine.items()
-            if k not in RUN_KEYS and not any(k.startswith(o) for o in own) and v != today[k]}
-
-
-def summary_table(folders) -> str:
-    """The README's results: one row per task and goal space, each method's final success (mean over
-    seeds; easy / hard where the sets differ) from the run folders trained at today's defaults. A task
-    x method without such a folder shows "—"; the row's best figures are bold."""
-    from ucgr import tasks
-
-    found = {}
-    for f in folders:
-        for m in sorted(Path(f).glob("*/metrics.csv")):
-            cfg = json.loads((m.parent / "config.json").read_text())
-            if off_defaults(m.parent):
-                continue
-            sets = ("easy",) if tasks.same_eval_sets(cfg["env"]) else ("easy", "hard")
-            rows = _rows(m.parent)
-            last = max(r["eval"] for r in rows)
-            fin = [r for r in rows if r["eval"] == last]
-            for es in sets:   # crl's cell trained towards this set, the other methods' one cell
-                if cfg["method"] != "crl" or cfg.get("desired", "easy") == es:
-                    key = (cfg["env"], cfg["goal"])
-                    row = found.setdefault(key, {"steps": int(fin[0]["env_steps"]), "sets": sets, "vals": {}})
-                    row["vals"][cfg["method"], es] = float(np.mean([r[es + "/success"] for r in fin]))
-    md = ["| task (steps per seed) | ucgr | mega | crl |", "|---|---|---|---|"]
-    for (env, goal), got in found.items():
-        vals = got["vals"]
-        best = {es: max(f"{v:.2f}" for (_, e), v in vals.items() if e == es) for es in got["sets"]}
-        cells = [" / ".join("—" if (m, es) not in vals else
-                            (f"**{vals[m, es]:.2f}**" if f"{vals[m, es]:.2f}" == best[es] else f"{vals[m, es]:.2f}")
-                            for es in got["sets"]) for m in ("ucgr", "mega", "crl")]
-        label = f"{env}, {goal}, " + " / ".join(got["sets"]) if len(got["sets"]) > 1 else env
-        steps = f"{got['steps'] / 1e6:.1f}M" if got["steps"] >= 1e6 else f"{got['steps'] / 1e3:.0f}k"
-        md.append(f"| {label} ({steps}) | " + " | ".join(cells) + " |")
-    return "\n".join(md)
+from ucgr.verdicts import off_defaults  # noqa: E402,F401  (the filter of today's defaults)
 
 
 def _make(args, root=Path(".")):
     """The table a marker's arguments name."""
     if args and args[0] == "--final":
         return final_table([root / a for a in args[1:]])
-    if args and args[0] == "--summary":
-        return summary_table([root / a for a in args[1:]])
+    if args and args[0] in ("--summary", "--claims", "--corr"):
+        from ucgr import verdicts
+
+        make = {"--summary": verdicts.summary_table, "--claims": verdicts.claims_table,
+                "--corr": verdicts.correlation_table}[args[0]]
+        return make([root / a for a in args[1:]])
     return table([root / d for d in args])
 
 

@@ -126,17 +126,20 @@ def test_the_readme_summary_shows_only_runs_at_todays_defaults(tmp_path):
     src = ROOT / "docs" / "figures" / "pointmaze-hardest-now"
     for name in ("ucgr", "mega"):
         shutil.copytree(src / f"pointmaze-hardest__substate__{name}", tmp_path / name)
-    row = mod.summary_table([tmp_path]).splitlines()[2].split("|")
-    assert row[1].strip().startswith("pointmaze-hardest, substate, easy / hard")
-    assert "—" not in row[2] and "—" not in row[3] and row[4].strip() == "— / —"   # no crl cell given
+    from ucgr import verdicts
+
+    row = verdicts.summary_table([tmp_path]).splitlines()[2].split("|")
+    assert row[1].strip().startswith("pointmaze-hardest, substate, easy")
+    # ucgr and mega shown (IQM, interval, seeds); achieved and crl not given
+    assert "(3)" in row[2] and "(3)" in row[3] and row[4].strip() == row[5].strip() == "—"
     cfg_file = tmp_path / "ucgr" / "config.json"
     cfg = json.loads(cfg_file.read_text())
     cfg_file.write_text(json.dumps({**cfg, "mega_candidates": 7}))
     assert mod.off_defaults(tmp_path / "ucgr") == {}
     cfg_file.write_text(json.dumps({**cfg, "ucgr_subset": 256}))
     assert mod.off_defaults(tmp_path / "ucgr") == {"ucgr_subset": (256, 16)}
-    row = mod.summary_table([tmp_path]).splitlines()[2].split("|")
-    assert row[2].strip() == "— / —" and "—" not in row[3]
+    row = verdicts.summary_table([tmp_path]).splitlines()[2].split("|")
+    assert row[2].strip() == "—" and "(3)" in row[3]
 
 
 def test_the_claims_table_keeps_budgets_apart_and_joins_near_equal_ones(tmp_path):

@@ -230,3 +230,31 @@ def test_the_python_api_train_stays_a_function_after_the_loop_is_imported():
     import ucgr.runner  # noqa: F401
 
     assert callable(ucgr.train) and ucgr.train.__module__ == "ucgr"
+
+
+@pytest.mark.parametrize("env", ["pointmaze-u", "navix-fourrooms"])
+def test_start_distance_correlation_is_known_on_a_layout(tiny_cfg, env):
+    """curriculum/score_start_dist_corr on a pool of one goal per reachable cell scored by its
+    shortest-path distance from the start: +1; scored by minus that distance: -1; by a score that
+    ignores distance (the cells' order along the grid, shuffled): near 0."""
+    import jax
+    import jax.numpy as jnp
+
+    from ucgr.loop import make_train
+
+    tr = make_train(tiny_cfg.replace(env=env, method="ucgr"))
+    lay, size = tr.task.layout, tr.task.cell_size
+    dist = lay.bfs_distance()
+    cells = [(i, j) for i in range(lay.height) for j in range(lay.width) if dist[i, j] >= 0]
+    xy = jnp.asarray([(i * size, j * size) for i, j in cells], jnp.float32)
+    goals = jax.vmap(tr.task.xy_to_goal)(xy)
+    d = jnp.asarray([dist[c] for c in cells], jnp.float32)
+    c = tr.fresh(jax.random.PRNGKey(0))
+    achieved = goals[:8]
+    got = {}
+    for name, scores in (("far high", d), ("far low", -d),
+                         ("unrelated", jax.random.permutation(jax.random.PRNGKey(1), d))):
+        pool = c.strat._replace(goals=goals, scores=scores)
+        got[name] = float(tr._frontier(c._replace(strat=pool), achieved, jax.random.PRNGKey(2))["start_corr"])
+    assert got["far high"] == pytest.approx(1.0) and got["far low"] == pytest.approx(-1.0), got
+    assert abs(got["unrelated"]) < 0.5, got

@@ -115,7 +115,8 @@ def pool_runs(runs: list[CellRun]) -> list[CellRun]:
 
     out, by = [], {}
     for r in runs:
-        key = json.dumps({k: v for k, v in r.cfg.items() if k not in _POOL_IGNORED}, sort_keys=True, default=str)
+        key = json.dumps({k: v for k, v in r.cfg.items() if k not in _POOL_IGNORED and _concerns(k, r.method)},
+                         sort_keys=True, default=str)
         mine = {row["seed"] for row in r.rows}
         host = next((h for h in by.get(key, []) if not mine & {row["seed"] for row in h.rows}), None)
         if host is None or not r.cfg:

@@ -1,0 +1,183 @@
+"""The paper's claims as comparisons, and their verdicts drawn from run folders by code.
+
+A claim is a list of comparisons "X beats Y" on one panel (task, goal space, evaluation set) at
+final success. Each is judged by the probability of improvement P(X > Y) and its 95% bootstrap
+interval over the seeds of the two cells (``ucgr.stats``): *reproduced* where the interval lies
+above 0.5, *contradicted* below, else *not separated*. A claim is reproduced where every one of its
+comparisons is, contradicted where any is, else not separated. Only runs at today's defaults for
+their task and method count (``off_defaults``); runs of one configuration on disjoint seeds pool.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ucgr import rundir, stats
+
+NAVIX_SET = "easy=hard"
+HARDEST = "pointmaze-hardest"
+
+
+def _both(task, goal, es, x, ys):
+    return [(task, goal, es, x, y) for y in ys]
+
+
+# (name, the claim as the paper makes it, its comparisons (task, goal, evaluation set, X, Y))
+CLAIMS = [
+    ("(a) Fig. 2", "UCGR ahead of CRL and MEGA with sub-state goals (point-maze stand-in, Hardest)",
+     _both(HARDEST, "substate", "easy", "ucgr", ("crl", "mega")) + _both(HARDEST, "substate", "hard", "ucgr",
+                                                                         ("crl", "mega"))),
+    ("(c) Fig. 4", "Empty: CRL ahead of UCGR and MEGA", _both("navix-empty", "substate", NAVIX_SET, "crl",
+                                                              ("ucgr", "mega"))),
+    ("(c) Fig. 4", "FourRooms: UCGR ahead of CRL", _both("navix-fourrooms", "substate", NAVIX_SET, "ucgr", ("crl",))),
+    ("(c) Fig. 4", "DoorKey: UCGR ahead of CRL", _both("navix-doorkey", "substate", NAVIX_SET, "ucgr", ("crl",))),
+    ("(c) Fig. 4", "KeyCorridor S3R2: UCGR ahead of CRL and MEGA",
+     _both("navix-keycorridor-s3r2", "substate", NAVIX_SET, "ucgr", ("crl", "mega"))),
+    ("(c) Fig. 4", "KeyCorridor S3R3: UCGR ahead of CRL and MEGA",
+     _both("navix-keycorridor-s3r3", "substate", NAVIX_SET, "ucgr", ("crl", "mega"))),
+]
+# Not the paper's: does MinLSE's choice of goal beat a uniform achieved goal (the control)?
+CONTROL = [(t, "substate", NAVIX_SET, "ucgr", "achieved") for t in
+           ("navix-empty", "navix-fourrooms", "navix-doorkey", "navix-keycorridor-s3r2", "navix-keycorridor-s3r3")] + \
+          [(HARDEST, "substate", es, "ucgr", "achieved") for es in ("easy", "hard")]
+
+
+def off_defaults(cell: Path) -> dict:
+    """The settings a run folder trained with that differ from today's defaults for its task and
+    method: {name: (run's, today's)}, both resolved (``rundir.effective_settings``); settings that say
+    how a run is measured, and another method's own settings, are ignored."""
+    from ucgr import config, tasks
+
+    mine = rundir.effective_settings(rundir.read_config(cell))
+    env, method = mine["env"], mine["method"]
+    today = config.resolve(config.Config(env=env, goal=mine["goal"], method=method),
+                           tasks.is_discrete(env)).to_dict()
+    skip = rundir.MEASUREMENT | {"steps", "desired", "maze"}
+    own = {m + "_" for m in config.METHODS if m != method}
+    return {k: (v, today[k]) for k, v in mine.items()
+            if k not in skip and not any(k.startswith(o) for o in own) and v != today[k]}
+
+
+def finals(folders, defaults_only: bool = True) -> dict:
+    """{(task, goal, evaluation set, method): {"values", "steps", "seeds"}}: each seed's final success
+    from the run folders (pooled over disjoint seeds), at today's defaults unless told otherwise.
+    crl is its cell trained on the set it is compared on."""
+    from ucgr import plots
+
+    runs = plots.find_runs(folders)
+    if defaults_only:
+        runs = [r for r in runs if not off_defaults(r.path)]
+    out = {}
+    for row in plots.final_table(runs):
+        key = (row["task"], row["goal"], row["eval_set"], row["method"])
+        if key in out:
+            raise ValueError(f"two runs at the defaults for {key}: {out[key]['run']} and {row['run']}")
+        out[key] = {"values": plots._values(row), "steps": int(row["env_steps"]), "seeds": int(row["seeds"]),
+                    "run": row["run"]}
+    return out
+
+
+def judge(data: dict, comparisons) -> list[dict]:
+    """Each comparison's P(X > Y), interval and verdict (None where a cell has no data)."""
+    out = []
+    for task, goal, es, x, y in comparisons:
+        a, b = data.get((task, goal, es, x)), data.get((task, goal, es, y))
+        c = {"task": task, "goal": goal, "eval_set": es, "x": x, "y": y}
+        if a is None or b is None:
+            out.append({**c, "verdict": None})
+            continue
+        out.append({**c, **stats.comparison(a["values"], b["values"]), "seeds": (a["seeds"], b["seeds"]),
+                    "steps": a["steps"]})
+    return out
+
+
+def combine(verdicts) -> str | None:
+    """A claim's verdict from its comparisons' (None: not measured)."""
+    if any(v is None for v in verdicts):
+        return None
+    if all(v == "reproduced" for v in verdicts):
+        return "reproduced"
+    return "contradicted" if "contradicted" in verdicts else "not separated"
+
+
+def _steps(n: int) -> str:
+    return f"{n / 1e6:.1f}M" if n >= 1e6 else f"{n / 1e3:.0f}k"
+
+
+def claims_table(folders, claims=None) -> str:
+    """The claims' table: a row per comparison, the claim's verdict on its first row."""
+    data = finals(folders)
+    md = ["| claim | comparison | set | steps per seed | seeds (X, Y) | P(X > Y) [95% CI] | verdict |",
+          "|---|---|---|---|---|---|---|"]
+    for name, text, comps in (claims or CLAIMS + [("control", "MinLSE's choice ahead of a uniform achieved goal",
+                                                    CONTROL)]):
+        judged = judge(data, comps)
+        verdict = combine([j["verdict"] for j in judged])
+        for i, j in enumerate(judged):
+            head = f"{name}: {text}" if i == 0 else ""
+            task = j["task"].replace("navix-", "")
+            if j["verdict"] is None:
+                cells = ["—", "—", "not measured"]
+            else:
+                cells = [_steps(j["steps"]), f"{j['seeds'][0]}, {j['seeds'][1]}",
+                         f"{j['poi']:.2f} [{j['poi_lo']:.2f}, {j['poi_hi']:.2f}] ({j['verdict']})"]
+            es = "one" if j["eval_set"] == NAVIX_SET else j["eval_set"]
+            md.append(f"| {head} | {task}: {j['x']} > {j['y']} | {es} | " + " | ".join(cells) + " | "
+                      + (f"**{verdict or 'not measured'}**" if i == 0 else "") + " |")
+    return "\n".join(md)
+
+
+METHOD_COLUMNS = ("ucgr", "mega", "achieved", "crl")
+
+
+def summary_table(folders) -> str:
+    """Final success per task (IQM and its 95% interval over seeds) of each method at today's
+    defaults; bold only where a method beats every other of its row with P(X > Y)'s interval above 0.5."""
+    data = finals(folders)
+    rows = list(dict.fromkeys((t, g, es) for (t, g, es, _) in data))
+    md = ["| task, set (steps per seed) | " + " | ".join(METHOD_COLUMNS) + " |", "|---|" + "---|" * len(METHOD_COLUMNS)]
+    for task, goal, es in rows:
+        here = {m: data[(task, goal, es, m)] for m in METHOD_COLUMNS if (task, goal, es, m) in data}
+        cells = []
+        for m in METHOD_COLUMNS:
+            if m not in here:
+                cells.append("—")
+                continue
+            v = here[m]["values"]
+            lo, hi = stats.bootstrap_ci(v)
+            others = [o for o in here if o != m]
+            best = others and all(stats.comparison(v, here[o]["values"])["verdict"] == "reproduced" for o in others)
+            iqm = f"{stats.iqm(v):.2f}"
+            cells.append(f"{'**' + iqm + '**' if best else iqm} [{lo:.2f}, {hi:.2f}] ({len(v)})")
+        steps = {here[m]["steps"] for m in here}
+        label = f"{task}" + (f", {goal}, {es}" if es != NAVIX_SET else "")
+        md.append(f"| {label} ({'/'.join(_steps(s) for s in sorted(steps))}) | " + " | ".join(cells) + " |")
+    return "\n".join(md)
+
+
+def correlation_table(folders) -> str:
+    """What a curriculum's score tracks, at the last evaluation: the rank correlation of its
+    candidates' scores with their cells' visits and with their shortest-path distance from the start,
+    mean [min, max] over seeds, per task and configuration (ucgr, its start rows, mega)."""
+    from ucgr import plots
+
+    md = ["| task | method | settings | seeds | score vs visits | score vs distance from the start |",
+          "|---|---|---|---|---|---|"]
+    runs = [r for r in plots.find_runs(folders) if r.method in ("ucgr", "mega")]
+    runs.sort(key=lambda r: (plots._task_rank().get(r.env, 99), r.env, r.method))
+    for r in runs:
+        last = max(row["eval"] for row in r.rows)
+        fin = [row for row in r.rows if row["eval"] == last]
+        off = off_defaults(r.path)
+        setting = ", ".join(f"{k}={v[0]}" for k, v in sorted(off.items())) or "defaults"
+
+        def spread(key):
+            v = np.array([row.get(key, np.nan) for row in fin], float)
+            v = v[np.isfinite(v)]
+            return f"{v.mean():+.2f} [{v.min():+.2f}, {v.max():+.2f}]" if len(v) else "—"
+
+        md.append(f"| {r.env.replace('navix-', '')} | {r.method} | {setting} | {len(fin)} | "
+                  f"{spread('curriculum/score_visits_corr')} | {spread('curriculum/score_start_dist_corr')} |")
+    return "\n".join(md)
