@@ -28,7 +28,8 @@ def _run(capsys, argv):
 BAD = [
     (["train", "--env", "antmaze-xl"], "unknown task"),
     (["train", "--env", "pointmaz-u"], "did you mean"),
-    (["train", "--method", "her"], "'ucgr', 'crl', 'mega'"),
+    (["train", "--method", "her"], "'ucgr', 'crl', 'mega', 'achieved'"),
+    (["train", "--ucgr-rows", "goal"], "'batch', 'start'"),
     (["train", "--goal", "pixels"], "'substate', 'full'"),
     (["train", "--steps", "0"], "steps must be >= 1"),
     (["train", "--steps", "-5"], "steps must be >= 1"),

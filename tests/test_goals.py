@@ -255,3 +255,30 @@ def test_ucgr_subset_default_is_per_family_and_at_most_the_batch():
     assert resolve(small, True).ucgr_subset == 32          # the whole batch where it is smaller
     with pytest.raises(ConfigError, match="larger than the candidate batch"):
         validate(Config(env="navix-doorkey", method="ucgr", batch_size=32, ucgr_subset=64))
+
+
+def test_achieved_commands_buffer_goals_uniformly():
+    """The control: every proposal is an achieved goal of the buffer, each about equally often
+    (no score: a rare outlier is no likelier than a goal of the dense cluster), and a fresh draw
+    every round."""
+    from ucgr import envs
+    from ucgr.config import Config
+    from ucgr.crl.learner import Learner
+    from ucgr.goals import RefreshContext, achieved
+
+    pts = jnp.asarray(np.arange(8, dtype=np.float32)[:, None].repeat(2, 1))
+    buf = replay.init(len(pts), 1, 4, 2, 2, False)
+    buf = buf._replace(next_goal=pts[:, None, :], count=jnp.asarray(len(pts), jnp.int32))
+    cfg = Config(method="achieved", num_envs=4000, batch_size=64)
+    task = envs.make("pointmaze-u")
+    learner = Learner(cfg, task)
+    strat = achieved.make(cfg, task, learner)
+    state = strat.warm(strat.init(jax.random.PRNGKey(0), jnp.zeros((4, 2))), buf, None, jax.random.PRNGKey(1))
+    ctx = RefreshContext(learner.init(jax.random.PRNGKey(0)), buf, None, None)
+    counts = np.zeros(8)
+    for r in range(20):
+        state = strat.refresh(state, ctx, jax.random.PRNGKey(10 + r), r)
+        g = np.asarray(strat.propose(state, jax.random.PRNGKey(100 + r), 4000))
+        assert np.all(g[:, 0] == g[:, 1]) and set(np.unique(g[:, 0])) <= set(range(8))
+        counts += np.bincount(g[:, 0].astype(int), minlength=8)
+    np.testing.assert_allclose(counts / counts.sum(), 1 / 8, atol=0.02)

@@ -40,27 +40,27 @@ def _shared(cfg):
 @pytest.mark.parametrize("scale", suites.SCALES)
 def test_pointmaze_suite_is_fair(scale):
     cells, sc = sw.suite_cells("pointmaze", scale)
-    assert len(cells) == 3 * 2 * 4  # layouts × goal spaces × (crl-easy, crl-hard, ucgr, mega)
+    assert len(cells) == 3 * 2 * 5  # layouts × goal spaces × (crl-easy, crl-hard, ucgr, mega, achieved)
     for env in suites.SUITES["pointmaze"].tasks:
         for goal in ("substate", "full"):
             group = [c for c in cells if c.cfg.env == env and c.cfg.goal == goal]
             kinds = sorted((c.cfg.method, c.cfg.desired if c.cfg.method == "crl" else "-") for c in group)
-            assert kinds == [("crl", "easy"), ("crl", "hard"), ("mega", "-"), ("ucgr", "-")]
+            assert kinds == [("achieved", "-"), ("crl", "easy"), ("crl", "hard"), ("mega", "-"), ("ucgr", "-")]
             # every setting but the goal strategy (method, crl's desired set) is shared
             assert all(_shared(c.cfg) == _shared(group[0].cfg) for c in group)
             assert all(c.seeds == list(range(sc.seeds)) for c in group)
             sets = {(c.cfg.method, c.cfg.desired if c.cfg.method == "crl" else "-"): c.eval_sets for c in group}
             assert sets[("crl", "easy")] == ("easy",) and sets[("crl", "hard")] == ("hard",)
-            assert sets[("ucgr", "-")] == sets[("mega", "-")] == ("easy", "hard")
+            assert sets[("ucgr", "-")] == sets[("mega", "-")] == sets[("achieved", "-")] == ("easy", "hard")
     assert len({c.name for c in cells}) == len(cells)
 
 
 def test_navix_suite_one_crl_cell_per_task():
     cells, _ = sw.suite_cells("navix", "smoke")
-    assert len(cells) == 5 * 3
+    assert len(cells) == 5 * 4
     for env in suites.SUITES["navix"].tasks:
         group = [c for c in cells if c.cfg.env == env]
-        assert sorted(c.cfg.method for c in group) == ["crl", "mega", "ucgr"]
+        assert sorted(c.cfg.method for c in group) == ["achieved", "crl", "mega", "ucgr"]
         assert all(c.eval_sets == ("easy",) for c in group)
         assert all(_shared(c.cfg) == _shared(group[0].cfg) for c in group)
 
@@ -68,7 +68,7 @@ def test_navix_suite_one_crl_cell_per_task():
 def test_antmaze_suites_listed_and_checked_only_when_the_task_exists():
     for name, goal in (("antmaze-substate", "substate"), ("antmaze-full", "full")):
         cells, _ = sw.suite_cells(name, "paper", check=False)
-        assert len(cells) == 3 * 4 and {c.cfg.goal for c in cells} == {goal}
+        assert len(cells) == 3 * 5 and {c.cfg.goal for c in cells} == {goal}
         if sw.task_available("antmaze-u"):
             sw.suite_cells(name, "smoke")
         else:
@@ -313,7 +313,7 @@ def _smoke_suite(tmp_path, suite, envs, capsys):
     tasks = len(envs) if envs else {"pointmaze": 3, "navix": 5}[suite]
     assert len(ps) == tasks * {"pointmaze": 2 * 2, "navix": 1}[suite]
     for p in ps:
-        assert sorted(ln.get_label() for ln in p["ax"].lines) == ["crl", "mega", "ucgr"], p["title"]
+        assert sorted(ln.get_label() for ln in p["ax"].lines) == ["achieved", "crl", "mega", "ucgr"], p["title"]
     with capsys.disabled():
         print(f"\n{suite} smoke suite: {len(cells)} cells in {wall:.0f}s")
 

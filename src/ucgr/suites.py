@@ -94,7 +94,8 @@ SUITES = {
         ("substate", "full"), _METHODS,
         {
             "smoke": _smoke(),
-            "cpu": Scale(seeds=3, settings=dict(num_evals=20),
+            "cpu": Scale(seeds=8, settings=dict(num_evals=20),
+                         note="8 seeds: the fewest that separate methods with intervals (ucgr.stats)",
                          steps={"pointmaze-u": 2_000_000, "pointmaze-big": 3_000_000, "pointmaze-hardest": 4_000_000}),
             "paper": Scale(seeds=3, settings=dict(num_evals=50, **_paper_ratio()),
                            steps={"pointmaze-u": 10_000_000, "pointmaze-big": 20_000_000,
@@ -111,7 +112,8 @@ SUITES = {
         "navix", "Fig. 4", _NAVIX, ("substate",), _METHODS,
         {
             "smoke": _smoke(),
-            "cpu": Scale(seeds=3, settings=dict(num_evals=10),
+            "cpu": Scale(seeds=8, settings=dict(num_evals=10),
+                         note="8 seeds: the fewest that separate methods with intervals (ucgr.stats)",
                          steps={"navix-empty": 200_000, "navix-fourrooms": 300_000, "navix-doorkey": 300_000,
                                 "navix-keycorridor-s3r2": 300_000, "navix-keycorridor-s3r3": 300_000}),
             "paper": Scale(seeds=3, settings=dict(num_evals=50, **_paper_ratio()), steps={t: 50_000_000 for t in _NAVIX},
