@@ -13,7 +13,8 @@ import pytest
 pytest.importorskip("brax")
 
 from ucgr import cli  # noqa: E402
-from ucgr.config import ConfigError, Config, validate  # noqa: E402
+from ucgr.config import Config, validate  # noqa: E402
+from ucgr.errors import ConfigError
 from ucgr.envs import ant_maze, make  # noqa: E402
 from ucgr.envs.layouts import BUILTIN  # noqa: E402
 

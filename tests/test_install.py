@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from ucgr import cli, deps
-from ucgr.config import ConfigError
+from ucgr.errors import ConfigError
 from ucgr.envs import make
 
 FAMILIES = {"pointmaze": "pointmaze-u", "navix": "navix-empty-5x5", "antmaze": "antmaze-u"}

@@ -1,8 +1,8 @@
 """Learning outcomes within a step budget (not timings).
 
 The CI checks: `crl` on pointmaze-u for 1M environment steps (about a minute here) reaches at
-least half of the easy goals, and `ucgr` on navix-empty (8x8), three seeds, all end at success >= 0.9
-within 120k steps. The slow checks: the same for `crl` on navix-empty, `crl` on pointmaze-u at 4M
+least half of the easy goals, `ucgr` on navix-empty (8x8), three seeds, all end at success >= 0.9
+within 120k steps, and so does the `achieved` control within 80k. The slow checks: the same for `crl` on navix-empty, `crl` on pointmaze-u at 4M
 steps, ten ucgr seeds on navix-empty, and `crl` moving the ant toward AntMaze-U's easy goals in 2M
 steps. Each trains through `ucgr train` in a process of its own, compiled as a user's run is.
 """
@@ -13,7 +13,7 @@ import sys
 
 import pytest
 
-from ucgr.runner import MetricsWriter
+from ucgr.rundir import MetricsWriter
 
 
 def train(tmp_path, env_vars, seeds: int = 1, **settings) -> list[dict]:
@@ -53,6 +53,16 @@ def test_navix_empty_three_seeds_at_the_defaults(tmp_path, user_environ, method)
     rows = train(tmp_path, user_environ, seeds=3, env="navix-empty", method=method, steps=120_000, num_evals=3,
                  eval_episodes=16)
     last = {r["seed"]: r["easy/success"] for r in rows if r["eval"] == 3}
+    assert len(last) == 3 and all(v >= 0.9 for v in last.values()), last
+
+
+def test_achieved_control_learns_navix_empty(tmp_path, user_environ):
+    """The control (uniform achieved goals), three seeds vmapped at the defaults: all end at success
+    >= 0.9 on navix-empty within 80k steps per seed (measured at 120k: 1.00 on every seed from the
+    first evaluation, 56k)."""
+    rows = train(tmp_path, user_environ, seeds=3, env="navix-empty", method="achieved", steps=80_000, num_evals=2,
+                 eval_episodes=16)
+    last = {r["seed"]: r["easy/success"] for r in rows if r["eval"] == 2}
     assert len(last) == 3 and all(v >= 0.9 for v in last.values()), last
 
 

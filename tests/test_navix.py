@@ -11,7 +11,8 @@ import pytest
 pytest.importorskip("navix")
 
 from ucgr import envs  # noqa: E402
-from ucgr.config import Config, ConfigError  # noqa: E402
+from ucgr.config import Config  # noqa: E402
+from ucgr.errors import ConfigError
 from ucgr.envs import navix as nt  # noqa: E402
 
 L, R, F, PICK, DROP, TOGGLE, DONE = range(7)

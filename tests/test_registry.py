@@ -12,7 +12,8 @@ import pytest
 
 import ucgr
 from ucgr import cli, tasks
-from ucgr.config import ConfigError, validate
+from ucgr.config import validate
+from ucgr.errors import ConfigError
 
 SRC = Path(ucgr.__file__).parent
 

@@ -477,7 +477,7 @@ def test_resume_refuses_a_checkpoint_whose_steps_do_not_match_its_chunk(tiny_cfg
     """A checkpoint whose chunk number (as written by a release that chunked differently) points at
     another round than its environment steps: a clear error, not a run resumed from the wrong round."""
     from ucgr import checkpoint as ckpt
-    from ucgr.config import ConfigError
+    from ucgr.errors import ConfigError
 
     cfg = tiny_cfg.replace(num_evals=2, steps=256 + 2 * 3 * 128, keep_checkpoints=10)
     d = tmp_path / "run"

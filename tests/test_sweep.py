@@ -5,9 +5,9 @@ import json
 import numpy as np
 import pytest
 
-from ucgr import cli, suites
+from ucgr import cli, errors, suites
 from ucgr import sweep as sw
-from ucgr.config import ConfigError
+from ucgr.errors import ConfigError
 
 TINY = dict(num_envs=16, unroll_length=8, updates_per_round=2, batch_size=32, hidden=32, layers=1, repr_dim=16,
             prefill_steps=256, buffer_size=4096, num_evals=2, eval_episodes=8, steps=256 + 2 * 128,
@@ -162,7 +162,7 @@ def test_failed_cell_is_reported_and_the_others_run(tmp_path, monkeypatch, capsy
 
     def fake(cfg, seeds=None, run_dir=None, **kw):
         if cfg.method == "mega":
-            raise runner.NonFiniteError("non-finite parameters during evaluation interval 1")
+            raise errors.NonFiniteError("non-finite parameters during evaluation interval 1")
         return _finished_run(cfg, seeds, run_dir)
 
     monkeypatch.setattr(runner, "run", fake)
@@ -401,7 +401,8 @@ def test_a_navix_run_before_the_action_heads_is_not_taken_for_a_new_one(tmp_path
     import json
 
     from ucgr import sweep as sw
-    from ucgr.config import Config, saved_config
+    from ucgr.config import Config
+    from ucgr.rundir import saved_config
 
     for env, same in (("navix-empty", False), ("pointmaze-u", True)):
         cfg = Config(env=env, method="crl")
@@ -482,7 +483,7 @@ def test_sweep_cell_interrupted_mid_run_resumes_where_it_stopped(two_jobs, tmp_p
     name = cells[0].name
     out = tmp_path / "sw"
     _ctrl_c_after_first_row(monkeypatch, name)
-    with pytest.raises(runner.Interrupted, match=f"sweep interrupted during cell {name}"):
+    with pytest.raises(errors.Interrupted, match=f"sweep interrupted during cell {name}"):
         sw.run_sweep(cells, out, fast=True, progress=False)
     assert json.loads((out / "status.json").read_text())["cells"][name]["state"] == "interrupted"
     last = ckpt.latest(out / name / "checkpoints")
@@ -543,7 +544,7 @@ def test_a_full_disk_stops_the_sweep_and_the_cell_runs_again(tmp_path, monkeypat
     def fake(cfg, seeds=None, run_dir=None, resume=False, **kw):
         calls.append((cfg.method, resume))
         if len(calls) == 1:
-            raise runner.DiskFull("disk full: writing checkpoint ckpt_00001_000.npz needs 1,000 bytes")
+            raise errors.DiskFull("disk full: writing checkpoint ckpt_00001_000.npz needs 1,000 bytes")
         return _finished_run(cfg, seeds, run_dir)
 
     monkeypatch.setattr(runner, "run", fake)

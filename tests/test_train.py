@@ -80,7 +80,7 @@ def test_runner_writes_run_directory(tiny_cfg, tmp_path):
     assert saved["resolved"]["eval_policy"] == "greedy" and saved["eval_policy"] is None
     assert json.loads((d / "summary.json").read_text())["env_steps_per_update"] == steps_per_update
     assert len(list((d / "curriculum").glob("eval_*.png"))) == tiny_cfg.num_evals
-    from ucgr.plots import curriculum_gif
+    from ucgr.frames import curriculum_gif
 
     assert curriculum_gif(d).is_file()
     # params.msgpack reloads into a fresh learner state: the trained networks, not the fresh ones
@@ -97,7 +97,7 @@ def test_a_run_too_big_for_memory_is_refused_before_compiling(tiny_cfg, tmp_path
     import pytest
 
     from ucgr import runner
-    from ucgr.config import ConfigError
+    from ucgr.errors import ConfigError
 
     monkeypatch.setattr(runner, "_physical_memory", lambda: 1 << 10)   # a 1 KiB machine
     with pytest.raises(ConfigError, match="lower --buffer-size"):
@@ -180,7 +180,7 @@ def test_a_run_whose_checkpoints_cannot_fit_on_disk_is_refused_before_compiling(
     import pytest
 
     from ucgr import runner
-    from ucgr.config import ConfigError
+    from ucgr.errors import ConfigError
 
     usage = namedtuple("usage", "total used free")
     monkeypatch.setattr(shutil, "disk_usage", lambda p: usage(1 << 30, 1 << 30, 1 << 10))   # 1 KiB free

@@ -8,7 +8,8 @@ Python API::
 """
 
 from ucgr import envs
-from ucgr.config import Config, ConfigError
+from ucgr.config import Config
+from ucgr.errors import ConfigError
 
 
 def train(config: "Config | dict | None" = None, **overrides):

@@ -234,7 +234,7 @@ def save(ckdir: Path, carry, evals: int, chunks: int, keep: int) -> Path:
 
 def load_latest(ckdir: Path, like):
     """Restore the newest checkpoint into the structure of ``like`` (e.g. jax.eval_shape of init)."""
-    from ucgr.config import ConfigError
+    from ucgr.errors import ConfigError
 
     path = latest(ckdir)
     if path is None:

@@ -16,7 +16,8 @@ from pathlib import Path
 
 import click
 
-from ucgr.config import Config, ConfigError, SETTINGS, closest, from_dict, validate
+from ucgr.config import Config, SETTINGS, from_dict, validate
+from ucgr.errors import ConfigError, Fault, SweepFailed, closest
 from ucgr.rundir import read_run, saved_config
 
 
@@ -364,7 +365,7 @@ def sweep(suite, scale, envs_, methods, goals, seeds, first_seed, sets, config_f
     failed = None
     try:
         sw.run_sweep(cells, out, jobs=jobs, fast=fast, progress=not quiet, echo=click.echo)
-    except sw.SweepFailed as e:
+    except SweepFailed as e:
         failed = e
     done = [out / c.name for c in cells if (out / c.name / sw.DONE).is_file()]
     if do_plot and done:
@@ -404,25 +405,8 @@ def main(argv=None):
     except click.exceptions.Abort:
         click.echo("ucgr: interrupted", err=True)
         sys.exit(130)
-    except Exception as e:
-        from ucgr.runner import DiskFull, Interrupted, NonFiniteError
-
-        if isinstance(e, NonFiniteError):
-            click.echo(f"ucgr: error: {e}", err=True)
-            sys.exit(3)
-        if isinstance(e, DiskFull):
-            click.echo(f"ucgr: error: {' '.join(str(e).split())}", err=True)
-            sys.exit(4)
-        if isinstance(e, Interrupted):
-            click.echo(f"ucgr: {e}", err=True)
-            sys.exit(130)
-        from ucgr.sweep import SweepFailed
-
-        if isinstance(e, SweepFailed):
-            click.echo(f"ucgr: error: {e}", err=True)
-            sys.exit(1)
-        raise
-    except click.exceptions.Exit as e:
+    except Fault as e:   # a run or sweep stopped (non-finite, disk full, interrupted, failed cells)
+        click.echo(f"ucgr: {e.prefix}{' '.join(str(e).split())}", err=True)
         sys.exit(e.exit_code)
 
 

@@ -14,7 +14,7 @@ from typing import Any, Optional
 
 from ucgr import tasks as _tasks
 from ucgr.loggers import LOGGERS
-from ucgr.errors import ConfigError, closest  # noqa: F401  (their home is ucgr.errors; here for old imports)
+from ucgr.errors import ConfigError, closest
 from ucgr.tasks import (ANT_PIPELINES, GOAL_SPACES, NAVIX_GOAL_INPUTS, NAVIX_GOALS,  # noqa: F401  (the registry's
                         NAVIX_OBS)                                                  # choices)
 
@@ -258,19 +258,6 @@ def ratio_text(cfg: "Config") -> str:
     """'256 updates per round of 256 envs x 16 steps: 1 update per 16 env steps' (``cfg`` resolved)."""
     return (f"{cfg.updates_per_round} updates per round of {cfg.n_envs} envs x {cfg.unroll_length} steps: "
             f"1 update per {cfg.steps_per_round / cfg.updates_per_round:g} env steps")
-
-
-# Old-run compatibility (read_run, saved_config, with_defaults, ...) lives with the run folder's other
-# readers in ucgr.rundir; the names stay importable from here.
-_RUNDIR_NAMES = ("read_run", "saved_config", "with_defaults", "PREDATED_DISCRETE", "RETIRED")
-
-
-def __getattr__(name):
-    if name in _RUNDIR_NAMES:
-        from ucgr import rundir
-
-        return getattr(rundir, name)
-    raise AttributeError(f"module 'ucgr.config' has no attribute {name!r}")
 
 
 def from_dict(d: dict) -> Config:

@@ -28,7 +28,7 @@ from ucgr import evaluate as evaluation
 from ucgr.config import Config, resolve, validate
 from ucgr.crl import buffer as replay
 from ucgr.crl.learner import Learner, LearnerState
-from ucgr.goals import base as goals_base
+from ucgr import goals as goals_lib
 
 # Commanded goals kept for the curriculum pictures (per evaluation interval).
 CMD_LOG = 2048
@@ -79,7 +79,7 @@ class Trainer:
         self.task = task = envs.from_config(cfg)
         self.cfg = cfg = resolve(cfg, task.discrete)   # the action space's defaults filled in
         self.learner = Learner(cfg, task)
-        self.strategy = goals_base.make(cfg, task, self.learner)
+        self.strategy = goals_lib.make(cfg, task, self.learner)
         self.cap = replay.capacity_steps(cfg.buffer_size, cfg.num_envs, cfg.unroll_length)
         self.rounds_per_eval = cfg.rounds_per_eval
         self.total_rounds = self.rounds_per_eval * cfg.num_evals
@@ -293,7 +293,7 @@ class Trainer:
             learner, (metrics, batches, sides) = jax.lax.scan(update, c.learner,
                                                               jax.random.split(k_upd, cfg.updates_per_round))
             last = lambda tree: jax.tree.map(lambda x: x[-1], tree)
-            ctx = goals_base.RefreshContext(learner, c.buffer, last(batches), last(sides), c.commands)
+            ctx = goals_lib.RefreshContext(learner, c.buffer, last(batches), last(sides), c.commands)
             strat = self.strategy.refresh(c.strat, ctx, k_ref, round_index)
             stats = {k: c.stats[k] + jnp.sum(metrics[k]) for k in metrics}
             stats["n"] = c.stats["n"] + cfg.updates_per_round

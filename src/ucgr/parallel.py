@@ -20,7 +20,7 @@ AXIS = "env"
 def make_mesh(n_devices: int) -> Mesh:
     devs = jax.devices()
     if n_devices > len(devs):
-        from ucgr.config import ConfigError
+        from ucgr.errors import ConfigError
 
         raise ConfigError(f"devices ({n_devices}) is more than the {len(devs)} available ({devs[0].platform})")
     return Mesh(np.asarray(devs[:n_devices]), (AXIS,))

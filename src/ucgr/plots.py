@@ -1,7 +1,7 @@
 """After-the-fact pictures of finished runs: training curves and the paper's figures and tables.
 
-The live curriculum frames the runner draws are in :mod:`ucgr.frames` (their names stay importable
-from here); run folders are read through :mod:`ucgr.rundir`.
+The live curriculum frames the runner draws are in :mod:`ucgr.frames`; run folders are read through
+:mod:`ucgr.rundir`.
 """
 
 from __future__ import annotations
@@ -16,8 +16,6 @@ import numpy as np  # noqa: E402
 
 from ucgr.config import METHODS  # noqa: E402
 from ucgr import rundir, stats  # noqa: E402
-from ucgr.frames import (_SCORE_LABEL, _draw_walls, _frontier_panel, _has_frontier,  # noqa: E402,F401
-                         curriculum_frame, curriculum_gif)
 
 
 def training_curves(rows: list[dict], path: Path, title: str = ""):
@@ -337,7 +335,8 @@ def separated_best(rows: list[dict], comps: list[dict]) -> set:
         me = _label(r)
         mine = [c for c in comps if (c["task"], c["goal"], c["eval_set"], c["env_steps"]) == key
                 and me in (c["x"], c["y"])]
-        if mine and all((c["poi_lo"] > 0.5) if c["x"] == me else (c["poi_hi"] < 0.5) for c in mine):
+        if mine and all(not c["few"] and ((c["poi_lo"] > 0.5) if c["x"] == me else (c["poi_hi"] < 0.5))
+                        for c in mine):
             best.add(key + (me,))
     return best
 
@@ -365,12 +364,13 @@ def write_table(rows: list[dict], stem: Path) -> list[Path]:
         cells += [f"{r[f'{m}_mean']:.3f} ± {r[f'{m}_std']:.3f}" for m in METRICS]
         lines.append(f"| {r['task']} | {r['goal']} | {r['eval_set']} | {r['method']} | {r['settings'] or '—'} | "
                      f"{r['seeds']} | {r['env_steps']:,} | " + " | ".join(cells) + " |")
-    text = ("Final evaluation of each cell: success as IQM and mean over seeds with 95% percentile bootstrap "
-            "intervals (bold: a cell separated from every other of its panel), and mean ± std (ddof=0) of each "
-            "metric.\n\n" + "\n".join(lines) + "\n")
+    text = (f"Final evaluation of each cell: success as IQM and mean over seeds with 95% percentile bootstrap "
+            f"intervals (bold: a cell separated from every other of its panel, each with at least {stats.MIN_SEEDS} "
+            "seeds), and mean ± std (ddof=0) of each metric.\n\n" + "\n".join(lines) + "\n")
     if comps:
         text += ("\nP(X > Y): the probability that a seed of X ends with higher success than one of Y on the same "
-                 "panel (ties half), with its 95% bootstrap interval; X beats Y where the interval lies above 0.5.\n\n"
+                 "panel (ties half), with its 95% bootstrap interval; X beats Y where the interval lies above 0.5 "
+                 f"and each has at least {stats.MIN_SEEDS} seeds.\n\n"
                  "| task | goals | evaluation | X | Y | P(X > Y) [95% CI] | X beats Y |\n|---|---|---|---|---|---|---|\n")
         text += "\n".join(f"| {c['task']} | {c['goal']} | {c['eval_set']} | {c['x']} | {c['y']} | {c['poi']:.2f} "
                           f"[{c['poi_lo']:.2f}, {c['poi_hi']:.2f}] | {c['verdict']} |" for c in comps) + "\n"

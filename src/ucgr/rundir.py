@@ -16,7 +16,8 @@ import os
 from pathlib import Path
 
 from ucgr import tasks as _tasks
-from ucgr.config import EVAL_SETS, Config, ConfigError, from_dict, resolve
+from ucgr.config import EVAL_SETS, Config, from_dict, resolve
+from ucgr.errors import ConfigError
 
 CONFIG = "config.json"
 METRICS_JSONL = "metrics.jsonl"

@@ -24,8 +24,9 @@ from typing import Sequence
 import jax
 import numpy as np
 
-from ucgr.config import Config, ConfigError, ratio_text, resolved_summary, validate
-from ucgr.rundir import MetricsWriter, _fmt, changed_settings, write_config  # noqa: F401  (MetricsWriter: old name)
+from ucgr.config import Config, ratio_text, resolved_summary, validate
+from ucgr.errors import ConfigError, DiskFull, Interrupted, NonFiniteError
+from ucgr.rundir import MetricsWriter, _fmt, changed_settings, write_config
 
 
 @dataclass
@@ -53,20 +54,6 @@ def _chunk_bounds(rounds: int, target: int = 10) -> list[int]:
     a prime number of rounds is not one long chunk)."""
     n = max(1, min(target, rounds))
     return [q * rounds // n for q in range(n + 1)]
-
-
-class NonFiniteError(RuntimeError):
-    """A loss, gradient or parameter became NaN or infinite (exit code 3)."""
-
-
-class Interrupted(RuntimeError):
-    """SIGINT or SIGTERM: a checkpoint was written at the next safe point, or (before the first chunk)
-    there was nothing to save (exit code 130)."""
-
-
-class DiskFull(RuntimeError):
-    """A write mid-run failed for lack of space (ENOSPC, or a quota): the run stopped, keeping its last
-    good checkpoint and every whole metrics row (exit code 4)."""
 
 
 _NO_SPACE = (_errno.ENOSPC, _errno.EDQUOT)
@@ -368,12 +355,11 @@ def _first_found(trainer, carry, seeds) -> dict:
             for name, sl in trainer.found_slices.items()}
 
 
-_changed_settings = changed_settings   # old name
 
 
 def _placement(cfg: Config, trainer):
     """Shard the carry over ``cfg.devices`` local devices (identity for one device)."""
-    from ucgr.config import ConfigError
+    from ucgr.errors import ConfigError
     from ucgr import parallel
 
     n = cfg.devices or jax.device_count()

@@ -11,7 +11,8 @@ the statistical precipice"; the estimators of their ``rliable``, on numpy).
 - ``prob_improvement``: P(X > Y) for a seed of method X against one of Y on the same task (ties
   count half), the Mann-Whitney U over n·m; its interval resamples both methods' seeds apart.
 - ``verdict``: "reproduced" where that interval lies above 0.5, "contradicted" below, else
-  "not separated".
+  "not separated"; and "not separated" wherever a cell has fewer than ``MIN_SEEDS`` seeds (with
+  three bimodal seeds a bootstrap interval can be a point: it would separate anything).
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ import numpy as np
 REPS = 2000
 LEVEL = 0.95
 SEED = 0
+MIN_SEEDS = 8
 VERDICTS = ("reproduced", "contradicted", "not separated")
 
 
@@ -101,6 +103,8 @@ def summary(x) -> dict:
 
 
 def comparison(x, y) -> dict:
-    """P(X > Y) with its interval and the verdict it gives."""
+    """P(X > Y) with its interval and the verdict it gives (``few``: a cell below ``MIN_SEEDS``)."""
     lo, hi = poi_ci(x, y)
-    return {"poi": prob_improvement(x, y), "poi_lo": lo, "poi_hi": hi, "verdict": verdict(lo, hi)}
+    few = min(len(x), len(y)) < MIN_SEEDS
+    return {"poi": prob_improvement(x, y), "poi_lo": lo, "poi_hi": hi, "few": few,
+            "verdict": "not separated" if few else verdict(lo, hi)}

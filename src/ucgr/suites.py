@@ -124,7 +124,7 @@ SUITES = {
 
 
 def get(name: str) -> Suite:
-    from ucgr.config import ConfigError, closest
+    from ucgr.errors import ConfigError, closest
 
     if name not in SUITES:
         raise ConfigError(f"unknown suite '{name}'{closest(name, SUITES)}; suites: {', '.join(SUITES)}")

@@ -9,7 +9,7 @@ A cell is finished when its ``done.json`` exists: the sweep writes it after ``ru
 so after the run's ``summary.json``). Started again, a sweep skips finished cells and says so; a
 cell that was interrupted resumes from its last checkpoint; a failed cell is recorded (its
 ``error.txt`` holds the traceback) and the others go on. A cell whose run stopped on a full disk is
-``stopped`` (reason ``disk full``), not failed: the sweep stops there (runner.DiskFull, exit code 4)
+``stopped`` (reason ``disk full``), not failed: the sweep stops there (DiskFull, exit code 4)
 and resumes that cell when started again. ``OUT/sweep.json`` is the plan and ``OUT/status.json``
 the state of every cell.
 """
@@ -29,15 +29,11 @@ from typing import Callable, Sequence
 
 from ucgr.cache import fast_compile_vars
 from ucgr import rundir, tasks
-from ucgr.config import Config, ConfigError, EVAL_SETS, SETTINGS, from_dict, validate
-from ucgr.rundir import read_run, with_defaults  # noqa: F401  (old names)
+from ucgr.config import Config, EVAL_SETS, SETTINGS, from_dict, validate
+from ucgr.errors import ConfigError, DiskFull, Interrupted, SweepFailed
 
 # Settings a sweep controls itself: not allowed in --set.
 _RESERVED = {"method", "env", "goal", "seed", "run_dir"}
-
-
-class SweepFailed(RuntimeError):
-    """Some cells failed (the others ran): exit code 1."""
 
 
 @dataclass
@@ -87,7 +83,7 @@ def expand(tasks: Sequence[str], methods: Sequence[str], goals: Sequence[str] = 
     grid = {k.replace("-", "_"): list(v) for k, v in (grid or {}).items()}
     for k in list(base) + list(grid):
         if k not in SETTINGS:
-            from ucgr.config import closest
+            from ucgr.errors import closest
 
             raise ConfigError(f"unknown setting '{k}'{closest(k, SETTINGS)}")
         if k in _RESERVED:
@@ -204,9 +200,9 @@ def train_cell(cell_dict: dict, run_dir: str, resume: bool, progress: bool = Fal
     try:
         with fast_compile(fast):
             res = runner.run(cfg, seeds=cell_dict["seeds"], progress=progress, run_dir=d, resume=resume)
-    except (KeyboardInterrupt, runner.Interrupted):
+    except (KeyboardInterrupt, Interrupted):
         raise
-    except runner.DiskFull as e:  # not the cell's fault: it resumes when the sweep is started again
+    except DiskFull as e:  # not the cell's fault: it resumes when the sweep is started again
         return {"state": "stopped", "reason": "disk full", "error": " ".join(str(e).split()),
                 "wall_time": time.perf_counter() - t0}
     except Exception as e:  # NonFiniteError, a bug, out of memory...: recorded, the sweep goes on
@@ -334,7 +330,6 @@ def _run_sweep(cells, out, *, jobs, fast, progress, echo) -> dict:
             echo(f"[{i}/{len(todo)}] stopped: disk full {c.name}: {info['error']}")
             # The other cells would need the same disk: the sweep stops here, and resumes this cell when
             # it is started again.
-            from ucgr.runner import DiskFull
 
             raise DiskFull(f"sweep stopped: disk full during cell {c.name} (its last good checkpoint and metrics "
                            f"rows are kept); free space, then run the same ucgr sweep command again to resume it")
@@ -349,7 +344,6 @@ def _run_sweep(cells, out, *, jobs, fast, progress, echo) -> dict:
                 info = train_cell(c.to_dict(), str(out / c.name), resume, progress=progress, fast=fast)
             except BaseException as e:
                 status.set(c.name, state="interrupted")
-                from ucgr.runner import Interrupted
 
                 if isinstance(e, Interrupted):
                     raise Interrupted(f"sweep interrupted during cell {c.name} (checkpoint written); run the same "
@@ -375,7 +369,7 @@ def _run_sweep(cells, out, *, jobs, fast, progress, echo) -> dict:
                     c = futs[f]
                     try:
                         info = f.result()
-                    except runner.Interrupted:
+                    except Interrupted:
                         raise KeyboardInterrupt from None
                     except Exception as e:  # the worker itself died
                         info = {"state": "failed", "error": f"{type(e).__name__}: {e}", "wall_time": 0.0}

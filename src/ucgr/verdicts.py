@@ -4,7 +4,8 @@ A claim is a list of comparisons "X beats Y" on one panel (task, goal space, eva
 final success. Each is judged by the probability of improvement P(X > Y) and its 95% bootstrap
 interval over the seeds of the two cells (``ucgr.stats``): *reproduced* where the interval lies
 above 0.5, *contradicted* below, else *not separated*. A claim is reproduced where every one of its
-comparisons is, contradicted where any is, else not separated. Only runs at today's defaults for
+comparisons is, contradicted where any is, else not separated (so also wherever a cell has fewer
+than ``stats.MIN_SEEDS`` seeds). Only runs at today's defaults for
 their task and method count (``off_defaults``); runs of one configuration on disjoint seeds pool.
 """
 
@@ -29,6 +30,10 @@ CLAIMS = [
     ("(a) Fig. 2", "UCGR ahead of CRL and MEGA with sub-state goals (point-maze stand-in, Hardest)",
      _both(HARDEST, "substate", "easy", "ucgr", ("crl", "mega")) + _both(HARDEST, "substate", "hard", "ucgr",
                                                                          ("crl", "mega"))),
+    ("(a) Fig. 2", "UCGR ahead of CRL and MEGA with sub-state goals (AntMaze-U, easy set)",
+     _both("antmaze-u", "substate", "easy", "ucgr", ("crl", "mega"))),
+    ("(b) Fig. 3", "with full-state goals only UCGR learns (AntMaze-U: UCGR ahead of CRL)",
+     _both("antmaze-u", "full", "easy", "ucgr", ("crl",))),
     ("(c) Fig. 4", "Empty: CRL ahead of UCGR and MEGA", _both("navix-empty", "substate", NAVIX_SET, "crl",
                                                               ("ucgr", "mega"))),
     ("(c) Fig. 4", "FourRooms: UCGR ahead of CRL", _both("navix-fourrooms", "substate", NAVIX_SET, "ucgr", ("crl",))),
@@ -121,8 +126,9 @@ def claims_table(folders, claims=None) -> str:
             if j["verdict"] is None:
                 cells = ["—", "—", "not measured"]
             else:
+                why = f"fewer than {stats.MIN_SEEDS} seeds" if j["few"] else j["verdict"]
                 cells = [_steps(j["steps"]), f"{j['seeds'][0]}, {j['seeds'][1]}",
-                         f"{j['poi']:.2f} [{j['poi_lo']:.2f}, {j['poi_hi']:.2f}] ({j['verdict']})"]
+                         f"{j['poi']:.2f} [{j['poi_lo']:.2f}, {j['poi_hi']:.2f}] ({why})"]
             es = "one" if j["eval_set"] == NAVIX_SET else j["eval_set"]
             md.append(f"| {head} | {task}: {j['x']} > {j['y']} | {es} | " + " | ".join(cells) + " | "
                       + (f"**{verdict or 'not measured'}**" if i == 0 else "") + " |")

@@ -64,11 +64,3 @@ def select(goals, scores, key, num_envs: int, subset: int):
     idx = jax.random.randint(key, (num_envs, subset), 0, goals.shape[0])
     best = jnp.take_along_axis(idx, jnp.argmin(scores[idx], axis=1)[:, None], axis=1)[:, 0]
     return goals[best]
-
-
-def make(cfg, task, learner) -> GoalStrategy:
-    from ucgr.config import resolve
-    from ucgr.goals import achieved, crl, mega, ucgr
-
-    cfg = resolve(cfg, task.discrete)   # the task's defaults of the settings left unset (e.g. ucgr_subset)
-    return {"crl": crl.make, "ucgr": ucgr.make, "mega": mega.make, "achieved": achieved.make}[cfg.method](cfg, task, learner)
