@@ -17,22 +17,17 @@ import csv
 import sys
 from pathlib import Path
 
-import jax
 import numpy as np
 
-from ucgr import checkpoint, rundir
-from ucgr.loop import make_train
+from ucgr import rundir
+from ucgr.runfolder import open_run
 
 
 def mix(run_dir: Path) -> list[dict]:
-    saved, seeds = rundir.read_run(run_dir)
-    cfg = rundir.saved_config(saved)
+    cfg = rundir.saved_config(rundir.read_run(run_dir)[0])
     if not cfg.env.startswith("navix") or cfg.goal != "substate":
         raise SystemExit(f"{run_dir}: a Navix run with sub-state goals is needed (got {cfg.env}, {cfg.goal})")
-    trainer = make_train(cfg)
-    keys = jax.vmap(jax.random.PRNGKey)(np.asarray(seeds, np.uint32))
-    like = jax.eval_shape(jax.vmap(trainer.fresh), keys)   # shapes only
-    carry, evals, _, path = checkpoint.load_latest(run_dir / "checkpoints", like)
+    trainer, carry, seeds, evals, _ = open_run(run_dir)
     commanded = np.asarray(carry.cmd.goals)                        # (S, 2048, D)
     buf = carry.buffer
     rows = []

@@ -34,7 +34,7 @@ def _navix(**kw):
 
 
 def _actions(trainer, c, pending):
-    c = jax.jit(lambda c, p: trainer._rollout(c, p, jax.random.PRNGKey(1), True))(c, pending)
+    c = jax.jit(lambda c, p: trainer.rollout(c, p, jax.random.PRNGKey(1), True))(c, pending)
     steps = np.arange(T)
     acts = np.asarray(c.buffer.action[steps, :]).reshape(T, E)
     return c, acts
@@ -88,7 +88,7 @@ def test_explore_bonus_grows_per_step_at_the_goal():
     n = 64
     batched = jax.tree.map(lambda x: jnp.stack([x] * n), c)
     keys = jax.random.split(jax.random.PRNGKey(3), n)
-    out = jax.jit(jax.vmap(lambda c, k: trainer._rollout(c, jnp.stack([far, far]), k, True)))(batched, keys)
+    out = jax.jit(jax.vmap(lambda c, k: trainer.rollout(c, jnp.stack([far, far]), k, True)))(batched, keys)
     acts = np.asarray(out.buffer.action[:, :T, 0])          # (n, T) env 0
     # a random action is DONE with probability 1/7; the policy's is always DONE
     not_done = np.mean(acts != DONE, axis=0)
@@ -136,7 +136,7 @@ def test_first_found_records_the_env_step_each_evaluation_goal_was_first_achieve
     trainer.learner.act = lambda actor, obs, goal, key, deterministic=False: jnp.tile(jnp.array([0.0, 1.0]),
                                                                                         (obs.shape[0], 1))
     c = trainer.fresh(jax.random.PRNGKey(0))
-    roll = jax.jit(lambda c, k: trainer._rollout(c, c.goal, k, True))
+    roll = jax.jit(lambda c, k: trainer.rollout(c, c.goal, k, True))
     for i in range(3):
         c = roll(c, jax.random.PRNGKey(i))
     found = np.asarray(c.first_found)

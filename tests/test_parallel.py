@@ -18,14 +18,15 @@ SCRIPT = textwrap.dedent("""
     import json, sys
     import jax
     from ucgr.config import Config
-    from ucgr.runner import run, _placement
+    from ucgr.runner import run
+    from ucgr.parallel import placement
     from ucgr.loop import make_train
     base = Config(env="pointmaze-u", method="ucgr", num_envs=16, unroll_length=8, updates_per_round=2,
                   batch_size=32, hidden=32, layers=2, repr_dim=16, prefill_steps=256, buffer_size=4096,
                   num_evals=2, eval_episodes=8, steps=256 + 2 * 2 * 128, ucgr_subset=4)
     cfg2 = base.replace(devices=2)
     tr = make_train(cfg2)
-    carry = _placement(cfg2, tr)(jax.jit(tr.init_seeds)(jax.random.split(jax.random.PRNGKey(0), 1)))
+    carry = placement(cfg2)[1](jax.jit(tr.init_seeds)(jax.random.split(jax.random.PRNGKey(0), 1)))
     shards = len(carry.buffer.obs.sharding.device_set)
     rows = {n: run(base.replace(devices=n), progress=False, run_dir=sys.argv[1] + f"/d{n}").rows for n in (1, 2)}
     print(json.dumps({"devices": jax.device_count(), "buffer_shards": shards, "rows": rows}))

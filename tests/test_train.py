@@ -84,7 +84,7 @@ def test_runner_writes_run_directory(tiny_cfg, tmp_path):
 
     assert curriculum_gif(d).is_file()
     # params.msgpack reloads into a fresh learner state: the trained networks, not the fresh ones
-    from ucgr.runner import _save_params, load_params
+    from ucgr.runfolder import load_params, save_params as _save_params
 
     fresh = jax.vmap(make_train(tiny_cfg.replace(method="ucgr")).fresh)(jnp.stack([jax.random.PRNGKey(5)]))
     got = load_params(d / "params.msgpack", fresh.learner)
@@ -240,6 +240,7 @@ def test_start_distance_correlation_is_known_on_a_layout(tiny_cfg, env):
     import jax
     import jax.numpy as jnp
 
+    from ucgr import diagnostics
     from ucgr.loop import make_train
 
     tr = make_train(tiny_cfg.replace(env=env, method="ucgr"))
@@ -255,6 +256,6 @@ def test_start_distance_correlation_is_known_on_a_layout(tiny_cfg, env):
     for name, scores in (("far high", d), ("far low", -d),
                          ("unrelated", jax.random.permutation(jax.random.PRNGKey(1), d))):
         pool = c.strat._replace(goals=goals, scores=scores)
-        got[name] = float(tr._frontier(c._replace(strat=pool), achieved, jax.random.PRNGKey(2))["start_corr"])
+        got[name] = float(diagnostics.frontier(tr, c._replace(strat=pool), achieved, jax.random.PRNGKey(2))["start_corr"])
     assert got["far high"] == pytest.approx(1.0) and got["far low"] == pytest.approx(-1.0), got
     assert abs(got["unrelated"]) < 0.5, got

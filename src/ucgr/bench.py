@@ -61,7 +61,7 @@ def _cases(cfg: Config, rounds: int, seeds: Sequence[int], parts: bool):
     if parts:
         def acting(c):
             def body(c, k):
-                return tr._rollout(c, c.goal, k, learning=True), None
+                return tr.rollout(c, c.goal, k, learning=True), None
             return jax.lax.scan(body, c, jax.random.split(c.key, rounds))[0]
 
         def updates(c):
@@ -73,7 +73,7 @@ def _cases(cfg: Config, rounds: int, seeds: Sequence[int], parts: bool):
 
         def random_acting(c):
             def body(c, k):
-                return tr._rollout(c, c.goal, k, learning=False), None
+                return tr.rollout(c, c.goal, k, learning=False), None
             return jax.lax.scan(body, c, jax.random.split(c.key, rounds))[0]
 
         cases.append(_Case(f"{cfg.method}/random_acting", jax.jit(random_acting), carry, rounds * cfg.steps_per_round))

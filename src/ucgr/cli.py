@@ -16,9 +16,9 @@ from pathlib import Path
 
 import click
 
-from ucgr.config import Config, SETTINGS, from_dict, validate
+from ucgr.config import Config, SETTINGS, from_dict, load_config_file, validate
 from ucgr.errors import ConfigError, Fault, SweepFailed, closest
-from ucgr.rundir import read_run, saved_config
+from ucgr.rundir import resume_settings
 
 
 def _flag_type(f):
@@ -51,34 +51,6 @@ def config_options(func):
     return func
 
 
-def load_config_file(path: str) -> dict:
-    p = Path(path)
-    if not p.is_file():
-        raise ConfigError(f"config file not found: {path}")
-    text = p.read_text()
-    try:
-        if p.suffix == ".toml":
-            import tomllib
-
-            data = tomllib.loads(text)
-        elif p.suffix in (".yaml", ".yml"):
-            import yaml
-
-            data = yaml.safe_load(text) or {}
-        elif p.suffix == ".json":
-            data = json.loads(text)
-        else:
-            raise ConfigError(f"config file must be .toml, .yaml, .yml or .json: {path}")
-    except ConfigError:
-        raise
-    except Exception as e:  # a parse error of any of the three formats
-        msg = str(e).splitlines()[0] if str(e) else type(e).__name__
-        raise ConfigError(f"cannot parse {path}: {msg}") from None
-    if not isinstance(data, dict):
-        raise ConfigError(f"config file {path} must hold a mapping of settings")
-    return data
-
-
 def build_config(ctx: click.Context, kwargs: dict, config_file: str | None) -> Config:
     """File settings first, then every flag the user typed on top; then validate."""
     merged = load_config_file(config_file) if config_file else {}
@@ -90,29 +62,14 @@ def build_config(ctx: click.Context, kwargs: dict, config_file: str | None) -> C
 
 
 def resume_config(ctx, kwargs, config_file, run_dir, allow_change):
-    """The saved configuration of ``run_dir``, with only the settings named in ``allow_change``
-    allowed to differ from what the user typed now."""
-    got = read_run(run_dir)
-    if got is None:
-        raise ConfigError(f"cannot resume: no config.json in {run_dir}")
-    saved, seeds = got
-    base = saved_config(saved)
-    asked = build_config(ctx, kwargs, config_file).to_dict() if (config_file or any(
-        ctx.get_parameter_source(k) == click.core.ParameterSource.COMMANDLINE for k in kwargs)) else base.to_dict()
-    allowed = {a.strip().replace("-", "_") for a in allow_change.split(",") if a.strip()}
-    for a in allowed:
-        if a not in SETTINGS:
-            raise ConfigError(f"--allow-change: unknown setting '{a}'{closest(a, SETTINGS)}")
+    """The saved configuration of ``run_dir`` with what the user typed now (flags, a config file),
+    of which only the settings in ``allow_change`` may differ (``rundir.resume_settings``)."""
     typed = {k for k in kwargs if ctx.get_parameter_source(k) == click.core.ParameterSource.COMMANDLINE}
+    asked = build_config(ctx, kwargs, config_file).to_dict() if (config_file or typed) else None
     if config_file:
         typed |= {k.replace("-", "_") for k in load_config_file(config_file)}
-    changes = {k: asked[k] for k in typed if k in SETTINGS and asked[k] != saved.get(k) and k != "run_dir"}
-    refused = sorted(set(changes) - allowed)
-    if refused:
-        k = refused[0]
-        raise ConfigError(f"cannot resume with a changed configuration: {k} was {saved.get(k)!r}, now "
-                          f"{changes[k]!r}; pass --allow-change {','.join(refused)} to allow it")
-    return validate(base.replace(**changes, run_dir=str(run_dir))), seeds
+    allowed = {a.strip().replace("-", "_") for a in allow_change.split(",") if a.strip()}
+    return resume_settings(run_dir, asked, typed, allowed)
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 110})

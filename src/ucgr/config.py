@@ -357,3 +357,34 @@ def settings_markdown() -> str:
         extra = f" ({', '.join(f.metadata['choices'])})" if f.metadata["choices"] else ""
         lines.append(f"| `{flag}` | `{d}` | {f.metadata['help']}{extra} |")
     return "\n".join(lines)
+
+
+def load_config_file(path: str) -> dict:
+    """The settings of a TOML, YAML or JSON file (a mapping), or a one-line ConfigError."""
+    from pathlib import Path
+
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"config file not found: {path}")
+    text = p.read_text()
+    try:
+        if p.suffix == ".toml":
+            import tomllib
+
+            data = tomllib.loads(text)
+        elif p.suffix in (".yaml", ".yml"):
+            import yaml
+
+            data = yaml.safe_load(text) or {}
+        elif p.suffix == ".json":
+            data = json.loads(text)
+        else:
+            raise ConfigError(f"config file must be .toml, .yaml, .yml or .json: {path}")
+    except ConfigError:
+        raise
+    except Exception as e:  # a parse error of any of the three formats
+        msg = str(e).splitlines()[0] if str(e) else type(e).__name__
+        raise ConfigError(f"cannot parse {path}: {msg}") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"config file {path} must hold a mapping of settings")
+    return data

@@ -1,5 +1,4 @@
 """The training loop: one compiled program, a pure function of a key.
-Over 350 lines on purpose: the Trainer's pieces share one Carry, and the loop reads best in one place.
 
 A run is organised in *rounds*. Each round (Algorithm 1, one iteration):
   1. ``updates_per_round`` critic/actor/temperature updates on batches from the buffer;
@@ -24,6 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ucgr import envs
+from ucgr import diagnostics
 from ucgr import evaluate as evaluation
 from ucgr.config import Config, resolve, validate
 from ucgr.crl import buffer as replay
@@ -32,12 +32,6 @@ from ucgr import goals as goals_lib
 
 # Commanded goals kept for the curriculum pictures (per evaluation interval).
 CMD_LOG = 2048
-# Achieved goals sampled from the buffer for the curriculum pictures.
-PICTURE_ACHIEVED = 2000
-# Pool candidates whose scores are compared with their cells' visits at each evaluation.
-FRONTIER = 1024
-# Heatmap resolution, points per maze cell.
-PICTURE_RES = 6
 
 
 class CmdLog(NamedTuple):
@@ -74,7 +68,7 @@ class Carry(NamedTuple):
 class Trainer:
     """Everything compiled for one configuration. Build with ``make_train(cfg)``."""
 
-    def __init__(self, cfg: Config):
+    def __init__(self, cfg: Config, constrain_batch=None):
         cfg = validate(cfg)
         self.task = task = envs.from_config(cfg)
         self.cfg = cfg = resolve(cfg, task.discrete)   # the action space's defaults filled in
@@ -94,7 +88,7 @@ class Trainer:
         # score that sees distance from the start should track (curriculum/score_start_dist_corr).
         self.start_dist = jnp.asarray(lay.bfs_distance().ravel() if lay is not None else -np.ones(1), jnp.float32)
         self.start_xy = jnp.asarray(task.start_xy if task.start_xy is not None else np.zeros(2), jnp.float32)
-        self.picture_xy = self._picture_grid()
+        self.picture_xy = diagnostics.picture_grid(task)
         # Evaluation: where the two sets are one (Navix), evaluate once and report it under both names;
         # beside a non-greedy discrete evaluation, the greedy figures too (e.g. easy/success_greedy).
         one_set = np.array_equal(task.eval_goals["easy"], task.eval_goals["hard"])
@@ -106,8 +100,8 @@ class Trainer:
         self.found_goals = jnp.concatenate([jnp.asarray(task.eval_goals[s], jnp.float32) for s in self.eval_sets])
         sizes = np.cumsum([0] + [len(task.eval_goals[s]) for s in self.eval_sets])
         self.found_slices = {s: slice(int(a), int(b)) for s, a, b in zip(self.eval_sets, sizes[:-1], sizes[1:])}
-        # Set by the driver when the run is sharded over devices: pins each batch to the device axis.
-        self.constrain_batch = lambda batch: batch
+        # Where the run is sharded over devices (parallel.placement): pins each batch to the device axis.
+        self.constrain_batch = constrain_batch or (lambda batch: batch)
 
     # ------------------------------------------------------------------ helpers
     def _cell_index(self, xy):
@@ -123,16 +117,6 @@ class Trainer:
         """success of each observation (N, obs_dim) against each goal (G, D): (N, G) bool."""
         return jax.vmap(jax.vmap(self.task.success, in_axes=(None, 0)), in_axes=(0, None))(obs, goals)
 
-    def _picture_grid(self):
-        lay = self.task.layout
-        if lay is None or self.task.xy_to_goal is None:
-            return None
-        size = self.task.cell_size
-        xs = ((np.arange(lay.height * PICTURE_RES) + 0.5) / PICTURE_RES - 0.5) * size
-        ys = ((np.arange(lay.width * PICTURE_RES) + 0.5) / PICTURE_RES - 0.5) * size
-        gx, gy = np.meshgrid(xs, ys, indexing="ij")
-        return jnp.asarray(np.stack([gx.ravel(), gy.ravel()], -1), jnp.float32)
-
     def _zero_stats(self):
         names = ("critic_loss", "actor_loss", "alpha_loss", "alpha", "entropy", "critic_nce", "critic_reg",
                  "accuracy", "logits_pos", "logits_neg", "grad_norm_critic", "grad_norm_actor")
@@ -146,7 +130,7 @@ class Trainer:
                       jnp.zeros((), jnp.int32), z, z, z, z, z, z)
 
     # ------------------------------------------------------------------ acting
-    def _rollout(self, c: Carry, pending, key, learning) -> Carry:
+    def rollout(self, c: Carry, pending, key, learning) -> Carry:
         """``unroll_length`` steps of every env; auto-reset at the time limit or termination. Actions
         are the policy's where ``learning`` (a bool, or a traced one), uniform random where not.
 
@@ -305,7 +289,7 @@ class Trainer:
             learner, strat, stats = jax.lax.cond(learning, learn, lambda _: (c.learner, c.strat, c.stats), None)
         pending = self.strategy.propose(strat, k_sel, cfg.num_envs)
         c = c._replace(learner=learner, strat=strat, key=key, stats=stats)
-        return self._rollout(c, pending, k_roll, learning)
+        return self.rollout(c, pending, k_roll, learning)
 
     def run_rounds(self, c: Carry, first_round, n, learning=True) -> Carry:
         """``n`` rounds (a static or traced count) from round ``first_round``; ``learning`` false for
@@ -339,41 +323,12 @@ class Trainer:
         for k, v in c.stats.items():
             if k != "n":
                 metrics[f"train/{k}"] = v / nu
-        cnt = jnp.maximum(c.cmd.count, 1).astype(jnp.float32)
-        mean = c.cmd.dist_sum / cnt
-        metrics["curriculum/goal_dist_mean"] = mean
-        metrics["curriculum/goal_dist_std"] = jnp.sqrt(jnp.maximum(c.cmd.dist_sq / cnt - mean ** 2, 0.0))
-        metrics["curriculum/goals_commanded"] = c.cmd.count.astype(jnp.float32)
-        # Over the interval's last CMD_LOG commands (the ring's newest entries).
-        age = (c.cmd.ptr - 1 - jnp.arange(CMD_LOG)) % CMD_LOG
-        distinct, top = evaluation.goal_diversity(c.cmd.goals, age < jnp.minimum(c.cmd.count, CMD_LOG))
-        metrics["curriculum/distinct_goals"] = distinct
-        metrics["curriculum/top_goal_share"] = top
-        achieved = replay.sample_goals(c.buffer, k_pic, PICTURE_ACHIEVED)
-        frontier = self._frontier(c, achieved, k_pic)
-        metrics["curriculum/score_visits_corr"] = frontier["corr"]
-        metrics["curriculum/score_start_dist_corr"] = frontier["start_corr"]
-        mask = jnp.asarray(self.goal_cell_mask)
-        metrics["curriculum/coverage"] = jnp.sum(c.visited & mask) / jnp.maximum(jnp.sum(mask), 1)
-        # Exploration or learning? How often commanded goals are reached, how much of training is spent
-        # standing on one already reached, and whether the evaluation goals were ever found in training.
-        metrics["curriculum/commanded_reached"] = c.cmd.ended_reached / jnp.maximum(c.cmd.ended, 1.0)
-        metrics["curriculum/at_goal_share"] = c.cmd.at_goal_steps / jnp.maximum(c.cmd.steps, 1.0)
-        states = replay.sample_obs(c.buffer, jax.random.fold_in(k_pic, 2), PICTURE_ACHIEVED)
-        for s, sl in self.found_slices.items():
-            at_eval = self._at_goals(states, self.found_goals[sl])
-            metrics[f"curriculum/eval_goal_found_{s}"] = jnp.mean(jnp.any(at_eval, axis=1).astype(jnp.float32))
-            metrics[f"curriculum/eval_goals_ever_{s}"] = jnp.mean((c.first_found[sl] >= 0).astype(jnp.float32))
+        cm, picture = diagnostics.curriculum(self, c, k_pic)
+        metrics.update(cm)
         if one_set:
             for k in ("eval_goal_found", "eval_goals_ever"):
                 metrics[f"curriculum/{k}_hard"] = metrics[f"curriculum/{k}_easy"]
         metrics["env_steps"] = c.env_steps
-        picture = {**self._picture(c, achieved), "distinct": distinct, "top_share": top,
-                   "commanded_reached": metrics["curriculum/commanded_reached"],
-                   "at_goal_share": metrics["curriculum/at_goal_share"],
-                   "eval_goal_found": metrics["curriculum/eval_goal_found_easy"],
-                   "cand_scores": frontier["scores"], "cand_visits": frontier["visits"],
-                   "frontier_corr": frontier["corr"]}
         z = jnp.zeros((), jnp.float32)
         c = c._replace(key=key, stats=self._zero_stats(),
                        cmd=c.cmd._replace(count=jnp.zeros((), jnp.int32), dist_sum=z, dist_sq=z, ended=z,
@@ -387,31 +342,9 @@ class Trainer:
             return lambda obs, g, k: jnp.argmax(self.learner.q_all(c.learner.critic, obs, g), -1)
         return lambda obs, g, k: self.learner.act(c.learner.actor, obs, g, k, deterministic=kind == "greedy")
 
-    def _frontier(self, c: Carry, achieved, key):
-        """Does the strategy's score see the frontier? Up to FRONTIER candidates of its pool, their
-        scores, how many of the ``achieved`` buffer goals share each one's cell, and the rank
-        correlation of the two (positive: a low score marks a rarely visited cell); and of the scores
-        with each cell's shortest-path distance from the start (negative: a low score marks a far cell)."""
-        goals = c.strat.goals.reshape(-1, c.strat.goals.shape[-1])
-        scores = c.strat.scores.reshape(-1)
-        pick = jax.random.choice(jax.random.fold_in(key, 1), goals.shape[0], (min(FRONTIER, goals.shape[0]),),
-                                 replace=False)
-        goals, scores = goals[pick], scores[pick]
-        per_cell = jax.ops.segment_sum(jnp.ones(achieved.shape[0]), self._cell_index(self.task.goal_xy(achieved)),
-                                       num_segments=self.num_cells)
-        cells = self._cell_index(self.task.goal_xy(goals))
-        visits, dist = per_cell[cells], self.start_dist[cells]
-        return {"scores": scores, "visits": visits, "corr": evaluation.rank_correlation(scores, visits),
-                "start_corr": evaluation.rank_correlation(scores, dist, dist >= 0)}
-
-    def _picture(self, c: Carry, achieved):
-        """What the curriculum looked like: achieved goals, recent commands, the strategy's score."""
-        pic = {"achieved": achieved,
-               "commanded": c.cmd.goals, "commanded_n": jnp.minimum(c.cmd.count, CMD_LOG)}
-        if self.picture_xy is not None:
-            g = jax.vmap(self.task.xy_to_goal)(self.picture_xy)
-            pic["score"] = self.strategy.score(c.strat, c.learner, g)
-        return pic
+    def compiled(self) -> "Compiled":
+        """The jitted pieces a driver calls chunk by chunk, vmapped over seeds (``Compiled``)."""
+        return _compile(self)
 
     # ------------------------------------------------------------------ the whole run
     def train(self, key):
@@ -436,5 +369,32 @@ class Trainer:
         return jax.lax.scan(block, c, jnp.arange(self.cfg.num_evals))
 
 
-def make_train(cfg: Config) -> Trainer:
-    return Trainer(cfg)
+class Compiled(NamedTuple):
+    """The jitted pieces a driver calls, each vmapped over seeds (see ``Trainer.compiled``)."""
+    fresh: Any          # keys -> carry
+    chunk: Any          # (carry, first_round, n_rounds, learning) -> carry; carry donated
+    after_prefill: Any  # carry -> carry; donated
+    evaluate: Any       # carry -> (carry, metrics, picture); donated
+    finite: Any         # carry -> {what: all finite}
+
+
+def _compile(trainer: Trainer) -> Compiled:
+    """The driver's pieces of ``trainer``, jitted and vmapped over seeds (the runner, ``ucgr bench``
+    and ``ucgr render`` use these). The carry is donated: without that the old and new training state
+    (mostly the replay buffer) are alive together, twice the memory. The round count and ``learning``
+    are traced, so the random prefill runs through ``chunk`` too: the environment step is compiled
+    once before the first update, not twice."""
+    def finite(c):
+        params = jax.tree.leaves((c.learner.critic, c.learner.actor, c.learner.log_alpha))
+        return {"parameters": jnp.all(jnp.array([jnp.all(jnp.isfinite(x)) for x in params])),
+                **{k: jnp.all(jnp.isfinite(v)) for k, v in c.stats.items()}}
+
+    return Compiled(fresh=jax.jit(jax.vmap(trainer.fresh)),
+                    chunk=jax.jit(jax.vmap(trainer.run_rounds, in_axes=(0, None, None, None)), donate_argnums=0),
+                    after_prefill=jax.jit(jax.vmap(trainer.after_prefill), donate_argnums=0),
+                    evaluate=jax.jit(jax.vmap(trainer.evaluate), donate_argnums=0),
+                    finite=jax.jit(finite))
+
+
+def make_train(cfg: Config, constrain_batch=None) -> Trainer:
+    return Trainer(cfg, constrain_batch)

@@ -56,6 +56,22 @@ def batch_constraint(mesh: Mesh):
     return constrain
 
 
+def placement(cfg):
+    """(constrain_batch, place) for ``cfg.devices`` local devices: the batch constraint the Trainer is
+    built with, and the function that lays a (seed-batched) carry out over the devices; both the
+    identity on one device."""
+    n = cfg.devices or jax.device_count()
+    if n == 1:
+        return (lambda batch: batch), (lambda carry: carry)
+    if cfg.n_envs % n or cfg.batch_size % n:
+        from ucgr.errors import ConfigError
+
+        raise ConfigError(f"num_envs ({cfg.n_envs}) and batch_size ({cfg.batch_size}) must be divisible by "
+                          f"the {n} devices")
+    mesh = make_mesh(n)
+    return batch_constraint(mesh), lambda carry: jax.device_put(carry, carry_shardings(carry, mesh, seed_axis=True))
+
+
 def init_distributed(coordinator: str | None = None, num_processes: int | None = None,
                      process_id: int | None = None):
     """Join a multi-host run (``jax.distributed``); with no arguments, read the cluster's environment."""

@@ -19,7 +19,6 @@ import jax.numpy as jnp
 import numpy as np
 
 from ucgr.errors import ConfigError
-from ucgr.rundir import read_run, saved_config
 
 
 class _Frame(NamedTuple):
@@ -28,19 +27,10 @@ class _Frame(NamedTuple):
 
 def load_run(run_dir: Path):
     """(trainer, carry of seed 0) restored from the newest checkpoint of ``run_dir``."""
-    from ucgr import checkpoint as ckpt
-    from ucgr.loop import make_train
+    from ucgr.runfolder import open_run
 
-    run_dir = Path(run_dir)
-    got = read_run(run_dir)
-    if got is None:
-        raise ConfigError(f"no config.json in {run_dir}: not a run directory")
-    saved, seeds = got
-    trainer = make_train(saved_config(saved))
-    keys = jax.vmap(jax.random.PRNGKey)(np.asarray(seeds, np.uint32))
-    like = jax.eval_shape(trainer.init_seeds, keys)
-    carry, _, _, _ = ckpt.load_latest(run_dir / "checkpoints", like)
-    return trainer, jax.tree.map(lambda x: x[0], carry)
+    run = open_run(run_dir)
+    return run.trainer, jax.tree.map(lambda x: x[0], run.carry)
 
 
 def rollout(trainer, actor, goals, key, steps: int):

@@ -104,6 +104,31 @@ def changed_settings(run_dir, cfg: Config) -> dict:
     return {k: [saved.get(k), v] for k, v in now.items() if k != "run_dir" and saved.get(k) != v}
 
 
+def resume_settings(run_dir, asked: dict | None, typed: set, allowed: set):
+    """(Config, seeds) to resume ``run_dir`` with: its saved settings, and of the ``typed`` settings
+    whose value in ``asked`` (what the user asked for now) differs from the saved one, only those in
+    ``allowed``; any other change is a one-line ConfigError."""
+    from ucgr.config import SETTINGS, validate
+    from ucgr.errors import closest
+
+    got = read_run(run_dir)
+    if got is None:
+        raise ConfigError(f"cannot resume: no config.json in {run_dir}")
+    saved, seeds = got
+    base = saved_config(saved)
+    asked = asked if asked is not None else base.to_dict()
+    for a in allowed:
+        if a not in SETTINGS:
+            raise ConfigError(f"--allow-change: unknown setting '{a}'{closest(a, SETTINGS)}")
+    changes = {k: asked[k] for k in typed if k in SETTINGS and asked[k] != saved.get(k) and k != "run_dir"}
+    refused = sorted(set(changes) - allowed)
+    if refused:
+        k = refused[0]
+        raise ConfigError(f"cannot resume with a changed configuration: {k} was {saved.get(k)!r}, now "
+                          f"{changes[k]!r}; pass --allow-change {','.join(refused)} to allow it")
+    return validate(base.replace(**changes, run_dir=str(run_dir))), seeds
+
+
 def same_run(run_dir, cfg: Config, seeds) -> bool:
     """Whether ``run_dir`` holds a run of ``cfg`` (its folder aside) with these seeds."""
     got = read_run(run_dir)

@@ -294,7 +294,7 @@ def run_sweep(cells: list[Cell], out: str | os.PathLike, *, jobs: int = 1, fast:
 
 
 def _run_sweep(cells, out, *, jobs, fast, progress, echo) -> dict:
-    from ucgr.runner import writable_dir
+    from ucgr.runfolder import writable_dir
 
     out = writable_dir(out, "sweep folder")
     plan = {"cells": [c.to_dict() for c in cells]}
@@ -353,8 +353,6 @@ def _run_sweep(cells, out, *, jobs, fast, progress, echo) -> dict:
     else:
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor, as_completed
-
-        from ucgr import runner
 
         ctx = mp.get_context("spawn")
         with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_worker_init,
