@@ -152,3 +152,28 @@ def test_help_lists_settings_with_defaults():
     i = next(i for i, l in enumerate(lines) if l.lstrip().startswith("--batch-size"))
     j = next(j for j in range(i + 1, len(lines)) if lines[j].lstrip().startswith("-"))
     assert "default: 256" in " ".join(lines[i:j])
+
+
+def test_one_train_validates_and_resolves_its_settings_once(tmp_path, monkeypatch):
+    """`ucgr train` checks its settings once (before compiling) and resolves them once (the
+    trainer's); the runner, the trainer, the learner and the goal strategy are handed the result."""
+    import sys
+
+    from ucgr import config
+
+    calls = {"validate": 0, "resolve": 0}
+    for name in calls:
+        real = getattr(config, name)
+
+        def counted(*a, _real=real, _name=name, **k):
+            calls[_name] += 1
+            return _real(*a, **k)
+
+        for mod in [m for n, m in list(sys.modules.items()) if n.startswith("ucgr") and m is not None]:
+            if getattr(mod, name, None) is real:
+                monkeypatch.setattr(mod, name, counted)
+    cli.main(["train", "--quiet", "--env", "pointmaze-u", "--method", "ucgr", "--num-envs", "16",
+              "--unroll-length", "8", "--updates-per-round", "2", "--batch-size", "32", "--hidden", "32",
+              "--repr-dim", "16", "--prefill-steps", "256", "--buffer-size", "4096", "--eval-episodes", "8",
+              "--ucgr-subset", "4", "--steps", "512", "--num-evals", "1", "--run-dir", str(tmp_path / "run")])
+    assert calls == {"validate": 1, "resolve": 1}, calls

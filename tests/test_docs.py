@@ -93,16 +93,13 @@ def test_every_figure_the_docs_show_or_name_is_in_the_repository():
 
 
 def _frontier_table():
-    import importlib.util
+    from ucgr import tables
 
-    spec = importlib.util.spec_from_file_location("frontier_table", ROOT / "benchmarks" / "frontier_table.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return tables
 
 
 def test_generated_tables_in_the_docs_match_their_data():
-    """Every table between `<!-- table: python benchmarks/frontier_table.py DIRS -->` and
+    """Every table between `<!-- table: ucgr table DIRS -->` and
     `<!-- end table -->` is what that command makes from the committed run folders today."""
     import re
 
@@ -135,9 +132,9 @@ def test_the_readme_summary_shows_only_runs_at_todays_defaults(tmp_path):
     cfg_file = tmp_path / "ucgr" / "config.json"
     cfg = json.loads(cfg_file.read_text())
     cfg_file.write_text(json.dumps({**cfg, "mega_candidates": 7}))
-    assert mod.off_defaults(tmp_path / "ucgr") == {}
+    assert verdicts.off_defaults(tmp_path / "ucgr") == {}
     cfg_file.write_text(json.dumps({**cfg, "ucgr_subset": 256}))
-    assert mod.off_defaults(tmp_path / "ucgr") == {"ucgr_subset": (256, 16)}
+    assert verdicts.off_defaults(tmp_path / "ucgr") == {"ucgr_subset": (256, 16)}
     row = verdicts.summary_table([tmp_path]).splitlines()[2].split("|")
     assert row[2].strip() == "—" and "(3)" in row[3]
 

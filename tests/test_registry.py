@@ -12,6 +12,7 @@ import pytest
 
 import ucgr
 from ucgr import cli, tasks
+from ucgr.envs.catalogue import point_maze_spec
 from ucgr.config import validate
 from ucgr.errors import ConfigError
 
@@ -31,7 +32,7 @@ def tiny_task():
     from ucgr.envs.layouts import Layout
 
     layout = Layout.from_text(TINY_MAZE, "tiny")
-    spec = tasks.register(tasks.point_maze_spec("pointmaze-tiny", layout, "point mass in a tiny test maze"))
+    spec = tasks.register(point_maze_spec("pointmaze-tiny", layout, "point mass in a tiny test maze"))
     try:
         yield spec
     finally:
@@ -117,9 +118,9 @@ def test_no_env_module_imports_config():
         assert not bad, f"{f.relative_to(SRC)} imports {bad}: ucgr.envs must not depend on ucgr.config"
     # the ground floor imports nothing of ucgr above it when imported (a builder imports its family's
     # module when it is called), and never ucgr.config
-    for ground in ("tasks.py", "errors.py"):
+    for ground in ("tasks.py", "taskspec.py", "errors.py"):
         top = {n.split(".")[1] for n in _imports(SRC / ground, top_only=True) if n.startswith("ucgr.")}
-        assert top <= {"errors"}, (ground, top)
+        assert top <= {"errors", "taskspec"}, (ground, top)
         assert not {n for n in _imports(SRC / ground) if n.startswith("ucgr.config")}, ground
 
 

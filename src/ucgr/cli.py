@@ -352,6 +352,19 @@ def render(run_dir, episodes, steps, seed, every):
     run_render(Path(run_dir), episodes=episodes, steps=steps, seed=seed, every=every, echo=click.echo)
 
 
+@cli.command(context_settings={"ignore_unknown_options": True, "allow_extra_args": True})
+@click.argument("args", nargs=-1, type=click.UNPROCESSED)
+def table(args):
+    """The docs' tables from committed run folders: DIRS (a row per run), --final CSV..., --summary,
+    --claims or --corr DIR... (verdicts with intervals), --update PAGE... (every marked table of a
+    page), --collect SWEEP DEST (a sweep's small files)."""
+    from ucgr import tables
+
+    if not args:
+        raise ConfigError("ucgr table needs run folders, or --final/--summary/--claims/--corr/--update/--collect")
+    tables.main(list(args))
+
+
 def main(argv=None):
     try:
         cli.main(args=argv, prog_name="ucgr", standalone_mode=False)

@@ -9,14 +9,15 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import weakref
 from dataclasses import dataclass, field, fields
 from typing import Any, Optional
 
 from ucgr import tasks as _tasks
 from ucgr.loggers import LOGGERS
 from ucgr.errors import ConfigError, closest
-from ucgr.tasks import (ANT_PIPELINES, GOAL_SPACES, NAVIX_GOAL_INPUTS, NAVIX_GOALS,  # noqa: F401  (the registry's
-                        NAVIX_OBS)                                                  # choices)
+from ucgr.taskspec import (ANT_PIPELINES, GOAL_SPACES, NAVIX_GOAL_INPUTS, NAVIX_GOALS,  # noqa: F401  (the
+                           NAVIX_OBS, TaskOptions)                                     # tasks' choices)
 
 METHODS = ("ucgr", "crl", "mega", "achieved")
 ENERGIES = ("l2", "dot")
@@ -243,7 +244,25 @@ def resolve(cfg: "Config", discrete: bool) -> "Config":
             kw[name] = _family_default(name, cfg.env)
     if cfg.ucgr_subset is None:   # the family's subset, at most the batch it is drawn from
         kw["ucgr_subset"] = min(kw["ucgr_subset"], cfg.batch_size)
-    return cfg.replace(**kw)
+    out = cfg.replace(**kw)
+    _RESOLVED.add(out)
+    return out
+
+
+# Configs that validate and resolve returned: each is checked and resolved once per run, and the
+# result passed down (a value equal to one returned is that result).
+_VALIDATED: "weakref.WeakSet[Config]" = weakref.WeakSet()
+_RESOLVED: "weakref.WeakSet[Config]" = weakref.WeakSet()
+
+
+def validated(cfg: "Config") -> "Config":
+    """``cfg`` validated: as it is where ``validate`` returned it already, else through ``validate``."""
+    return cfg if cfg in _VALIDATED else validate(cfg)
+
+
+def resolved(cfg: "Config", discrete: bool) -> "Config":
+    """``cfg`` resolved: as it is where ``resolve`` returned it already, else through ``resolve``."""
+    return cfg if cfg in _RESOLVED else resolve(cfg, discrete)
 
 
 def resolved_summary(cfg: "Config") -> dict:
@@ -342,8 +361,8 @@ def validate(cfg: Config) -> Config:
     if cfg.mega_q_cutoff is not None and int(cfg.mega_q_cutoff * cfg.mega_candidates) >= cfg.mega_candidates:
         raise ConfigError(f"mega_q_cutoff ({cfg.mega_q_cutoff}) would drop all {cfg.mega_candidates} candidates")
     # The task itself (name, goal space, maze file) is checked by the registry, also without compiling.
-    _tasks.check(cfg.env, cfg.goal, cfg.maze, cfg.sa_encoder, cfg.eval_policy, cfg.layout_seed, cfg.navix_goal,
-                 cfg.navix_goal_input)
+    _tasks.check(cfg.env, cfg.goal, TaskOptions.of(cfg), cfg.sa_encoder, cfg.eval_policy)
+    _VALIDATED.add(cfg)
     return cfg
 
 

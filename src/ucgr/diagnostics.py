@@ -13,6 +13,8 @@ import numpy as np
 from ucgr import evaluate as evaluation
 from ucgr.crl import buffer as replay
 
+# Commanded goals kept for the curriculum pictures (per evaluation interval).
+CMD_LOG = 2048
 # Achieved goals sampled from the buffer for the curriculum pictures and the visit counts.
 PICTURE_ACHIEVED = 2000
 # Heatmap resolution of the curriculum picture, points per maze cell.
@@ -54,8 +56,6 @@ def frontier(trainer, c, achieved, key) -> dict:
 def curriculum(trainer, c, key):
     """(metrics, picture): the ``curriculum/*`` metrics of the evaluation interval that ends at ``c``
     and the arrays its curriculum frame is drawn from."""
-    from ucgr.loop import CMD_LOG
-
     m = {}
     cnt = jnp.maximum(c.cmd.count, 1).astype(jnp.float32)
     mean = c.cmd.dist_sum / cnt

@@ -24,14 +24,13 @@ import numpy as np
 
 from ucgr import envs
 from ucgr import diagnostics
+from ucgr.diagnostics import CMD_LOG
 from ucgr import evaluate as evaluation
-from ucgr.config import Config, resolve, validate
+from ucgr.config import Config, resolved, validated
 from ucgr.crl import buffer as replay
 from ucgr.crl.learner import Learner, LearnerState
 from ucgr import goals as goals_lib
 
-# Commanded goals kept for the curriculum pictures (per evaluation interval).
-CMD_LOG = 2048
 
 
 class CmdLog(NamedTuple):
@@ -69,9 +68,9 @@ class Trainer:
     """Everything compiled for one configuration. Build with ``make_train(cfg)``."""
 
     def __init__(self, cfg: Config, constrain_batch=None):
-        cfg = validate(cfg)
+        cfg = validated(cfg)
         self.task = task = envs.from_config(cfg)
-        self.cfg = cfg = resolve(cfg, task.discrete)   # the action space's defaults filled in
+        self.cfg = cfg = resolved(cfg, task.discrete)   # the action space's defaults filled in
         self.learner = Learner(cfg, task)
         self.strategy = goals_lib.make(cfg, task, self.learner)
         self.cap = replay.capacity_steps(cfg.buffer_size, cfg.num_envs, cfg.unroll_length)

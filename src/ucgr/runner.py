@@ -21,7 +21,7 @@ from typing import Sequence
 import jax
 import numpy as np
 
-from ucgr.config import Config, ratio_text, resolved_summary, validate
+from ucgr.config import Config, ratio_text, resolved_summary, validated
 from ucgr.errors import ConfigError, Interrupted, NonFiniteError
 from ucgr import checkpoint as ckpt
 from ucgr.rundir import changed_settings
@@ -112,7 +112,7 @@ def _run(cfg, seeds, progress, run_dir, resume, stop) -> RunResult:
     from ucgr import loggers, parallel
     from ucgr.loop import make_train
 
-    cfg = validate(cfg)
+    cfg = validated(cfg)
     seeds = list(seeds) if seeds is not None else [cfg.seed]
     folder = RunFolder(run_dir or cfg.run_dir or default_run_dir(cfg), resume)
     loggers.check(cfg.log)

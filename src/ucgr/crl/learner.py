@@ -13,7 +13,7 @@ import jax
 import jax.numpy as jnp
 import optax
 
-from ucgr.config import resolve
+from ucgr.config import resolved
 from ucgr.crl import losses
 from ucgr.crl.buffer import Batch
 from ucgr.crl.networks import CategoricalActor, Critic, GaussianActor, energy, gaussian_sample, paired_energy
@@ -32,7 +32,7 @@ class Learner:
     """Networks and optimisers for one task and config; all methods are pure."""
 
     def __init__(self, cfg, task):
-        cfg = resolve(cfg, task.discrete)
+        cfg = resolved(cfg, task.discrete)
         hidden = (cfg.hidden,) * cfg.layers
         self.cfg, self.task = cfg, task
         self.discrete = task.discrete

@@ -11,7 +11,8 @@ from collections.abc import Mapping
 from ucgr import tasks as _registry
 from ucgr.envs.base import Task
 from ucgr.errors import ConfigError
-from ucgr.tasks import GOAL_SPACES, TaskSpec, register
+from ucgr.tasks import register
+from ucgr.taskspec import GOAL_SPACES, TaskOptions, TaskSpec
 
 
 class _TaskTable(Mapping):
@@ -41,25 +42,19 @@ def _navix_known(name: str) -> bool:
 
 
 def check_task(cfg) -> None:
-    """Raise ConfigError if the task, its goal space or its maze file is unusable (``cfg``: anything
-    with ``env``, ``goal``, ``maze`` and optionally ``sa_encoder``, ``eval_policy``)."""
-    _registry.check(cfg.env, cfg.goal, getattr(cfg, "maze", None), getattr(cfg, "sa_encoder", None),
+    """Raise ConfigError if the task, its goal space or one of its options is unusable (``cfg``: anything
+    with ``env``, ``goal`` and the ``TaskOptions`` fields it sets, optionally ``sa_encoder``, ``eval_policy``)."""
+    _registry.check(cfg.env, cfg.goal, TaskOptions.of(cfg), getattr(cfg, "sa_encoder", None),
                     getattr(cfg, "eval_policy", None))
 
 
-def make(name: str, goal: str = "substate", *, maze: str | None = None, success_radius: float = 0.25,
-         episode_length: int = 0, navix_obs: str = "compact", pipeline: str = "spring", layout_seed: int = 0,
-         navix_goal: str = _registry.NAVIX_GOALS[0], navix_goal_input: str = _registry.NAVIX_GOAL_INPUTS[0]) -> Task:
-    """Build a task by name. ``episode_length=0`` keeps the task's own default."""
-    return _registry.build(name, goal, maze=maze, success_radius=success_radius, episode_length=episode_length,
-                           navix_obs=navix_obs, pipeline=pipeline, layout_seed=layout_seed, navix_goal=navix_goal,
-                           navix_goal_input=navix_goal_input)
+def make(name: str, goal: str = "substate", **options) -> Task:
+    """Build a task by name; ``options`` are ``TaskOptions`` fields (``episode_length=0``: the task's own)."""
+    return _registry.build(name, goal, TaskOptions(**options))
 
 
 def from_config(cfg) -> Task:
-    return make(cfg.env, cfg.goal, maze=cfg.maze, success_radius=cfg.success_radius,
-                episode_length=cfg.episode_length, navix_obs=cfg.navix_obs, pipeline=cfg.pipeline,
-                layout_seed=cfg.layout_seed, navix_goal=cfg.navix_goal, navix_goal_input=cfg.navix_goal_input)
+    return _registry.build(cfg.env, cfg.goal, TaskOptions.of(cfg))
 
 
-__all__ = ["Task", "TaskSpec", "TASKS", "GOAL_SPACES", "ConfigError", "register", "make", "from_config", "check_task"]
+__all__ = ["Task", "TaskSpec", "TaskOptions", "TASKS", "GOAL_SPACES", "ConfigError", "register", "make", "from_config", "check_task"]

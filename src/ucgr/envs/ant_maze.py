@@ -44,8 +44,8 @@ from ucgr.envs import ant_contacts
 from ucgr.envs.base import Task
 from ucgr.envs.layouts import Layout
 from ucgr.envs.maze_goals import maze_goal_spaces
-from ucgr.tasks import ANT_PIPELINES as PIPELINES
-from ucgr.tasks import GOAL_SPACES
+from ucgr.taskspec import ANT_PIPELINES as PIPELINES
+from ucgr.taskspec import GOAL_SPACES
 
 CELL = 4.0                 # metres per layout cell
 WALL_HEIGHT = 2.0          # metres (box half-height 1.0)

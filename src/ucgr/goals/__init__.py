@@ -8,9 +8,9 @@ STRATEGIES = {"crl": crl.make, "ucgr": ucgr.make, "mega": mega.make, "achieved":
 
 def make(cfg, task, learner) -> GoalStrategy:
     """The strategy of ``cfg.method`` (``cfg`` resolved for the task: e.g. its ucgr_subset)."""
-    from ucgr.config import resolve
+    from ucgr.config import resolved
 
-    return STRATEGIES[cfg.method](resolve(cfg, task.discrete), task, learner)
+    return STRATEGIES[cfg.method](resolved(cfg, task.discrete), task, learner)
 
 
 __all__ = ["GoalStrategy", "RefreshContext", "make", "select", "STRATEGIES"]

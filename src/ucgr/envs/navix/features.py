@@ -14,7 +14,7 @@ import numpy as np
 
 from ucgr.envs.navix.registry import (CHANNEL_MAX, TAG_BALL, TAG_DOOR, TAG_FLOOR, TAG_GOAL, TAG_KEY,
                                       TAG_PLAYER, TAG_WALL)
-from ucgr.tasks import NAVIX_OBS
+from ucgr.taskspec import NAVIX_OBS
 
 if TYPE_CHECKING:
     from ucgr.envs.navix.build import _Built

@@ -1,13 +1,13 @@
-"""The frontier table of docs/results.md from committed run folders (metrics.csv, config.json).
+"""The docs' tables from committed run folders (metrics.csv, config.json): ``ucgr table``.
 
-    python benchmarks/frontier_table.py docs/figures/frontier-doorkey docs/figures/frontier-critic ...
-    python benchmarks/frontier_table.py docs/figures/navix-cpu-next/navix-doorkey__substate__ucgr   # one run
-    python benchmarks/frontier_table.py --collect sweeps/onreach-doorkey docs/figures/frontier-doorkey
-    python benchmarks/frontier_table.py --update docs/results.md   # every marked table regenerated
-    python benchmarks/frontier_table.py --final docs/figures/pointmaze-u/final.csv ...   # the claims' table
-    python benchmarks/frontier_table.py --summary docs/figures/navix-cpu-next ...   # the README's table
-    python benchmarks/frontier_table.py --claims DIR ...   # the claims' verdicts (ucgr.verdicts)
-    python benchmarks/frontier_table.py --corr DIR ...     # what the curricula's scores track
+    ucgr table docs/figures/frontier-doorkey docs/figures/frontier-critic ...   # a row per run folder
+    ucgr table docs/figures/navix-cpu-next/navix-doorkey__substate__ucgr        # one run
+    ucgr table --collect sweeps/onreach-doorkey docs/figures/frontier-doorkey  # a sweep's small files
+    ucgr table --update docs/results.md     # every marked table of a page regenerated
+    ucgr table --final docs/figures/pointmaze-u/final.csv ...   # ucgr plot's final.csv files, a row per task
+    ucgr table --summary DIR ...   # the README's table (IQM and interval per method, ucgr.verdicts)
+    ucgr table --claims DIR ...    # the paper's claims and their verdicts (ucgr.verdicts)
+    ucgr table --corr DIR ...      # what the curricula's scores track
 
 One row per run folder (a sweep cell: its seeds together): the settings that differ between the
 rows, final success (mean ± std over seeds), how many seeds reached 0.5, the mean env steps to a
@@ -133,9 +133,6 @@ def final_table(files) -> str:
     return "\n".join(md)
 
 
-from ucgr.verdicts import off_defaults  # noqa: E402,F401  (the filter of today's defaults)
-
-
 def _make(args, root=Path(".")):
     """The table a marker's arguments name."""
     if args and args[0] == "--final":
@@ -165,7 +162,7 @@ def collect(src, dst):
             shutil.copy2(frames[-1], out / "last_frame.png")
 
 
-MARKED = r"(<!-- table: python benchmarks/frontier_table.py ([^>]*?) -->\n)(.*?)(<!-- end table -->)"
+MARKED = r"(<!-- table: ucgr table ([^>]*?) -->\n)(.*?)(<!-- end table -->)"
 
 
 def update(page, root=Path(".")):
@@ -178,11 +175,11 @@ def update(page, root=Path(".")):
     page.write_text(text)
 
 
-if __name__ == "__main__":
-    if sys.argv[1:2] == ["--collect"]:
-        collect(sys.argv[2], sys.argv[3])
-    elif sys.argv[1:2] == ["--update"]:
-        for page in sys.argv[2:]:
+def main(argv) -> None:
+    if argv[:1] == ["--collect"]:
+        collect(argv[1], argv[2])
+    elif argv[:1] == ["--update"]:
+        for page in argv[1:]:
             update(page)
     else:
-        print(_make(sys.argv[1:]))
+        print(_make(argv))

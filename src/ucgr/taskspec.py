@@ -1,0 +1,97 @@
+"""What is known of a task before it is built: its spec, the options a build takes, and the choices
+of those options. The ground floor under the registry (:mod:`ucgr.tasks`), the tasks themselves
+(:mod:`ucgr.envs`) and the settings (:mod:`ucgr.config`): it imports nothing of ucgr.
+
+Adding a task option: a field of :class:`TaskOptions` (and its check in ``tasks.check``), the
+builder that reads it, and the setting of the same name in ``ucgr.config`` (its CLI help).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+from typing import Any, Callable, Optional, Union
+
+GOAL_SPACES = ("substate", "full")
+#: Navix network input codings (``ucgr.envs.navix.features``)
+NAVIX_OBS = ("onehot", "onehot+player", "compact", "scaled")
+#: Navix substate goal fields (``ucgr.envs.navix.task``): with or without each door's open flag
+NAVIX_GOALS = ("cell+held+doors", "cell+held")
+#: How the networks see a Navix substate goal: its numbers as they are, the cell one-hot, or both
+NAVIX_GOAL_INPUTS = ("raw", "onehot", "onehot+raw")
+#: Brax physics pipelines of the ant (``ucgr.envs.ant_maze``)
+ANT_PIPELINES = ("mjx", "generalized", "positional", "spring")
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    """What ucgr knows about a task before building it.
+
+    ``build(spec, goal, **options)`` returns the :class:`~ucgr.envs.base.Task`; the options are the
+    fields of :class:`TaskOptions` (``episode_length`` None: the task's default; a builder ignores
+    those that do not concern it). ``episode_length`` and ``layout`` may be callables, evaluated only when asked (they may import
+    the family's module).
+    """
+
+    name: str
+    family: str
+    description: str
+    build: Callable[..., Any]
+    goal_spaces: tuple = GOAL_SPACES
+    discrete: bool = False
+    episode_length: Union[int, Callable[[], int], None] = None   # None: known once built (own maze file)
+    same_eval_sets: bool = False          # easy and hard are one set (Navix: the one solving state)
+    distance_unit: str = "maze cells"
+    updates_per_round: int = 16           # default --updates-per-round (config.FAMILY_DEFAULTS)
+    num_envs: int = 256                   # default --num-envs (config.FAMILY_DEFAULTS)
+    on_reach: str = "stay"                # default --on-reach (config.FAMILY_DEFAULTS; measured on Navix)
+    ucgr_subset: int = 16                 # default --ucgr-subset (config.FAMILY_DEFAULTS; measured per family)
+    layout: Any = None                    # a maze Layout, or a callable returning one (None: none)
+    needs_maze: bool = False              # built from the user's --maze file
+    listed: bool = True                   # a line of its own in `ucgr envs` (else one among "other sizes")
+    packages_family: Optional[str] = None  # deps.FAMILY_PACKAGES entry checked before building
+    extra: dict = field(default_factory=dict)
+
+    def default_episode_length(self) -> Optional[int]:
+        n = self.episode_length
+        return int(n()) if callable(n) else n
+
+    def maze_layout(self):
+        return self.layout() if callable(self.layout) else self.layout
+
+    def eval_text(self) -> Optional[str]:
+        """'easy (n goals), hard (m goals)', or the one-set sentence; None where unknown before building."""
+        if self.same_eval_sets:
+            return "easy = hard (the same 1 goal: a state that solves the task)"
+        lay = self.maze_layout()
+        if lay is None:
+            return None
+        return f"easy ({len(lay.easy)} goals), hard ({len(lay.hard)} goals)"
+
+
+@dataclass(frozen=True)
+class TaskOptions:
+    """How to build a task, beside its name and goal space: one value handed from the settings to
+    the registry's check and to the task's builder."""
+
+    maze: Optional[str] = None            # pointmaze-custom: the layout file
+    success_radius: float = 0.25          # point maze: success within this many cells
+    episode_length: int = 0               # 0: the task's own default
+    navix_obs: str = NAVIX_OBS[2]         # Navix network input (compact)
+    pipeline: str = "spring"              # the ant's Brax pipeline
+    layout_seed: int = 0                  # Navix: the one fixed layout
+    navix_goal: str = NAVIX_GOALS[0]      # Navix sub-state goal fields
+    navix_goal_input: str = NAVIX_GOAL_INPUTS[0]   # how the networks see a Navix sub-state goal
+
+    @classmethod
+    def of(cls, settings) -> "TaskOptions":
+        """The options of anything with these attributes (a Config)."""
+        return cls(**{f.name: getattr(settings, f.name) for f in fields(cls) if hasattr(settings, f.name)})
+
+    def builder_kwargs(self) -> dict:
+        """As a builder takes them (``episode_length`` None: the task's default)."""
+        d = {f.name: getattr(self, f.name) for f in fields(self)}
+        d["episode_length"] = self.episode_length or None
+        return d
+
+
+__all__ = ["GOAL_SPACES", "NAVIX_OBS", "NAVIX_GOALS", "NAVIX_GOAL_INPUTS", "ANT_PIPELINES", "TaskSpec", "TaskOptions"]
