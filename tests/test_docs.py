@@ -2,7 +2,7 @@
 
 from pathlib import Path
 
-from ucgr.config import settings_markdown
+from ucgr.tables import settings_markdown
 
 ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text()

@@ -1,5 +1,4 @@
 """The ``ucgr`` command line. One flag per Config field, generated from the dataclass.
-Over 350 lines on purpose: one short function per command, each next to its options.
 
 Every user error (unknown task, setting out of range, bad config file, ...) is a one-line message
 on stderr and exit code 2, raised before anything is compiled. Other exit codes: 1 some cells of a

@@ -366,18 +366,6 @@ def validate(cfg: Config) -> Config:
     return cfg
 
 
-def settings_markdown() -> str:
-    """The README's settings table, generated from the dataclass so the two cannot drift."""
-    lines = ["| flag | default | meaning |", "|---|---|---|"]
-    for f in fields(Config):
-        flag = "--" + f.name.replace("_", "-")
-        d = f.default
-        d = "task default" if (f.name == "episode_length" and d == 0) else ("—" if d is None else d)
-        extra = f" ({', '.join(f.metadata['choices'])})" if f.metadata["choices"] else ""
-        lines.append(f"| `{flag}` | `{d}` | {f.metadata['help']}{extra} |")
-    return "\n".join(lines)
-
-
 def load_config_file(path: str) -> dict:
     """The settings of a TOML, YAML or JSON file (a mapping), or a one-line ConfigError."""
     from pathlib import Path

@@ -1,5 +1,4 @@
 """Grids of runs: tasks × goal spaces × methods × settings, each cell's seeds vmapped together.
-Over 350 lines on purpose: expanding a grid, running it and recording each cell's state are one workflow.
 
 ``expand`` turns a grid into cells under the fairness rules; ``run_sweep`` trains the cells one
 after another (or in ``jobs`` worker processes), each with ``ucgr.runner.run`` (all its seeds in one

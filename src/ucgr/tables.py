@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import csv
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -173,6 +172,22 @@ def update(page, root=Path(".")):
     text = re.sub(MARKED, lambda m: m.group(1) + _make(m.group(2).split(), root) + "\n" + m.group(4),
                   page.read_text(), flags=re.S)
     page.write_text(text)
+
+
+def settings_markdown() -> str:
+    """The README's settings table, generated from the dataclass so the two cannot drift."""
+    lines = ["| flag | default | meaning |", "|---|---|---|"]
+    from dataclasses import fields
+
+    from ucgr.config import Config
+
+    for f in fields(Config):
+        flag = "--" + f.name.replace("_", "-")
+        d = f.default
+        d = "task default" if (f.name == "episode_length" and d == 0) else ("—" if d is None else d)
+        extra = f" ({', '.join(f.metadata['choices'])})" if f.metadata["choices"] else ""
+        lines.append(f"| `{flag}` | `{d}` | {f.metadata['help']}{extra} |")
+    return "\n".join(lines)
 
 
 def main(argv) -> None:

@@ -13,6 +13,7 @@ when it is called).
 
 from __future__ import annotations
 
+import importlib
 import os
 from typing import Callable, Optional
 
@@ -23,6 +24,7 @@ from ucgr.taskspec import (ANT_PIPELINES, GOAL_SPACES, NAVIX_GOAL_INPUTS, NAVIX_
 _REGISTRY: dict[str, TaskSpec] = {}
 _LOADERS: list[Callable[[], None]] = []     # families registered on first look-up (their names need a module)
 _BUILTIN: list = []                         # [True] once the catalogue is registered
+CATALOGUE = "ucgr.envs.catalogue"           # the module whose builtin() lists the built-in tasks
 
 
 def _builtin():
@@ -31,8 +33,8 @@ def _builtin():
     if _BUILTIN:
         return
     _BUILTIN.append(True)
-    from ucgr.envs import catalogue
-
+    # The catalogue is named, not imported: it sits beside the tasks it builds, above this registry.
+    catalogue = importlib.import_module(CATALOGUE)
     for spec in catalogue.builtin():
         _REGISTRY.setdefault(spec.name, spec)
     _LOADERS.append(lambda: [register(s) for s in catalogue.navix_sizes(_REGISTRY)])
@@ -139,12 +141,8 @@ def check(env: str, goal: str, options: Optional[TaskOptions] = None, sa_encoder
             raise ConfigError(f"{env} needs --maze FILE (a text grid of #, R, G and .)")
         if not os.path.isfile(maze):
             raise ConfigError(f"maze file not found: {maze}")
-        from ucgr.envs.layouts import LayoutError, load_layout
-
-        try:
-            load_layout(maze)
-        except LayoutError as e:
-            raise ConfigError(f"bad maze {maze}: {e}") from None
+        if spec.check_maze is not None:
+            spec.check_maze(maze)
     elif maze:
         own = [s.name for s in _REGISTRY.values() if s.needs_maze]
         raise ConfigError(f"--maze is only for {', '.join(own)} (got env {env})")

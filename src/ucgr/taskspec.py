@@ -47,6 +47,7 @@ class TaskSpec:
     ucgr_subset: int = 16                 # default --ucgr-subset (config.FAMILY_DEFAULTS; measured per family)
     layout: Any = None                    # a maze Layout, or a callable returning one (None: none)
     needs_maze: bool = False              # built from the user's --maze file
+    check_maze: Optional[Callable[[str], None]] = None   # raises ConfigError for an unusable --maze file
     listed: bool = True                   # a line of its own in `ucgr envs` (else one among "other sizes")
     packages_family: Optional[str] = None  # deps.FAMILY_PACKAGES entry checked before building
     extra: dict = field(default_factory=dict)

@@ -17,6 +17,16 @@ def _builtin_layout(variant):
     return layout
 
 
+def _check_maze(path: str) -> None:
+    """A --maze file that parses as a layout, or a one-line ConfigError (nothing is built)."""
+    from ucgr.envs.layouts import LayoutError, load_layout
+
+    try:
+        load_layout(path)
+    except LayoutError as e:
+        raise ConfigError(f"bad maze {path}: {e}") from None
+
+
 def point_maze_builder(layout=None):
     """A builder of the point mass on ``layout`` (a Layout, a callable returning one, or None: the
     --maze file)."""
@@ -99,7 +109,7 @@ def builtin() -> list[TaskSpec]:
     ant (Brax imported only when one is built) and the five Navix gridworlds of the paper."""
     out = [point_maze_spec(f"pointmaze-{k}", _builtin_layout(k), f"point mass in the {v} maze") for k, v in _MAZES.items()]
     out.append(TaskSpec(name="pointmaze-custom", family="pointmaze", description="point mass in your own layout (--maze FILE)",
-                        build=point_maze_builder(None), needs_maze=True))
+                        build=point_maze_builder(None), needs_maze=True, check_maze=_check_maze))
     out += [TaskSpec(name=f"antmaze-{k}", family="antmaze", description=f"Brax ant in the {v} maze (4 m cells)",
                      build=_ant_builder(k), episode_length=_ant_episode_length, layout=_builtin_layout(k),
                      distance_unit="m", updates_per_round=256, packages_family="antmaze") for k, v in _MAZES.items()]

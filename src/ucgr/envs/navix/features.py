@@ -6,8 +6,6 @@ cells at fixed positions), so goals and features need no simulator state. See do
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -16,12 +14,9 @@ from ucgr.envs.navix.registry import (CHANNEL_MAX, TAG_BALL, TAG_DOOR, TAG_FLOOR
                                       TAG_PLAYER, TAG_WALL)
 from ucgr.taskspec import NAVIX_OBS
 
-if TYPE_CHECKING:
-    from ucgr.envs.navix.build import _Built
-
-
-def _decoder(b: _Built):
-    """obs (..., H*W*3) -> substate goal (..., 5 + n_doors)."""
+def _decoder(b):
+    """obs (..., H*W*3) -> substate goal (..., 5 + n_doors), for the built layout ``b``
+    (``build._Built``: its H, W and door cells)."""
     H, W = b.H, b.W
     doors = b.door_cells
 
@@ -94,7 +89,7 @@ def player_features(obs, H: int, W: int):
                             jax.nn.one_hot(direction, 4)], axis=-1)
 
 
-def compact_features(obs, b: "_Built"):
+def compact_features(obs, b):
     """What changes in a task's one fixed layout, one-hot (``navix_obs="compact"``): the player's
     row, column and direction, what it holds, the key's and the ball's row and column (zeros while
     held; only where the task has them) and each door's state (open, closed, locked; a player in
