@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from ucgr import rundir
-from ucgr.runfolder import open_run
+from ucgr.openrun import open_run
 
 
 def mix(run_dir: Path) -> list[dict]:

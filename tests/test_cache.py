@@ -35,7 +35,7 @@ def test_fast_compile_vars_add_the_flags_and_keep_the_users():
 def test_sweep_environ_sets_then_restores(monkeypatch):
     import os
 
-    from ucgr.sweep import _environ
+    from ucgr.launch.cell import environ as _environ
 
     monkeypatch.setenv("UCGR_TEST_A", "before")
     monkeypatch.delenv("UCGR_TEST_B", raising=False)

@@ -96,10 +96,10 @@ def test_runner_writes_run_directory(tiny_cfg, tmp_path):
 def test_a_run_too_big_for_memory_is_refused_before_compiling(tiny_cfg, tmp_path, monkeypatch):
     import pytest
 
-    from ucgr import runner
+    from ucgr import drive, runner
     from ucgr.errors import ConfigError
 
-    monkeypatch.setattr(runner, "_physical_memory", lambda: 1 << 10)   # a 1 KiB machine
+    monkeypatch.setattr(drive, "physical_memory", lambda: 1 << 10)   # a 1 KiB machine
     with pytest.raises(ConfigError, match="lower --buffer-size"):
         runner.run(tiny_cfg, progress=False, run_dir=tmp_path / "r")
     assert not (tmp_path / "r" / "metrics.csv").exists()

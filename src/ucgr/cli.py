@@ -278,15 +278,29 @@ def _split(values) -> list[str]:
               help="XLA optimisations off (default: on for the smoke scale only)")
 @click.option("--plot/--no-plot", "do_plot", default=True, show_default=True,
               help="draw the figures and the table into OUT/figures at the end")
-@click.option("--dry-run", is_flag=True, help="list the cells and exit")
+@click.option("--launcher", type=str, default="local", show_default=True,
+              help="where cells run: local (this machine), ray (a Ray cluster), slurm (a SLURM job array)")
+@click.option("--address", type=str, default=None,
+              help="ray: the cluster's HOST:PORT, or auto (default: a local Ray started for the sweep)")
+@click.option("--cell-cpus", type=click.FloatRange(min=0), default=None, help="ray, slurm: CPUs per cell (default 1)")
+@click.option("--cell-gpus", type=click.FloatRange(min=0), default=None, help="ray, slurm: GPUs per cell (default 0)")
+@click.option("--retries", type=click.IntRange(min=0), default=3, show_default=True,
+              help="ray: retries of a cell whose worker died; slurm: requeues after preemption or time-out")
+@click.option("--slurm-partition", type=str, default=None, help="slurm: the partition")
+@click.option("--slurm-time", type=click.IntRange(min=1), default=None, help="slurm: minutes per job (default 1440)")
+@click.option("--device-memory", type=click.FloatRange(min=0, min_open=True), default=None, metavar="GIB",
+              help="refuse, before compiling, a cell whose training state alone exceeds GIB")
+@click.option("--dry-run", is_flag=True, help="list the cells with the device memory and disk each needs, and exit")
 @click.option("--quiet", is_flag=True, help="no progress bars")
-def sweep(suite, scale, envs_, methods, goals, seeds, first_seed, sets, config_file, out, jobs, fast_compile, do_plot, dry_run,
+def sweep(suite, scale, envs_, methods, goals, seeds, first_seed, sets, config_file, out, jobs, fast_compile, do_plot,
+          launcher, address, cell_cpus, cell_gpus, retries, slurm_partition, slurm_time, device_memory, dry_run,
           quiet):
     """Train a grid of tasks × methods × goal spaces × settings, each cell's seeds vmapped together.
 
     Each cell lands in OUT/<cell>/ with the files of `ucgr train`. Started again, a sweep skips the
     cells that finished and resumes an interrupted one from its checkpoint; a failed cell is reported
-    and the others go on (exit code 1 at the end).
+    and the others go on (exit code 1 at the end). --launcher ray / slurm runs each cell on a cluster
+    (OUT on a filesystem every worker shares): docs/cluster.md.
     """
     from ucgr import sweep as sw
 
@@ -313,14 +327,24 @@ def sweep(suite, scale, envs_, methods, goals, seeds, first_seed, sets, config_f
         fast = bool(fast_compile)
         jobs = jobs or 1
         out = Path(out or "sweeps/custom")
-    if dry_run:
-        for c in cells:
-            click.echo(f"{c.name}  seeds {c.seeds}  steps {c.cfg.steps:,}  compared on {'/'.join(c.eval_sets)}")
-        click.echo(f"{len(cells)} cells")
-        return
+    from ucgr import launch
+
+    runner_of_cells = launch.make(launcher, jobs=jobs, fast=fast, progress=not quiet, address=address,
+                                  cell_cpus=cell_cpus, cell_gpus=cell_gpus, retries=retries,
+                                  slurm_partition=slurm_partition, slurm_time=slurm_time)
+    if dry_run or device_memory:
+        from ucgr.sizing import size_cells
+
+        lines = size_cells(cells, device_memory)   # shapes only: refuses before anything compiles
+        if dry_run:
+            for line in lines:
+                click.echo(line)
+            click.echo(f"{len(cells)} cells (state: buffer, networks, optimiser; a batch's and an evaluation's "
+                       f"temporaries come on top)")
+            return
     failed = None
     try:
-        sw.run_sweep(cells, out, jobs=jobs, fast=fast, progress=not quiet, echo=click.echo)
+        sw.run_sweep(cells, out, fast=fast, echo=click.echo, launcher=runner_of_cells)
     except SweepFailed as e:
         failed = e
     done = [out / c.name for c in cells if (out / c.name / sw.DONE).is_file()]

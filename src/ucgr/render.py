@@ -27,7 +27,7 @@ class _Frame(NamedTuple):
 
 def load_run(run_dir: Path):
     """(trainer, carry of seed 0) restored from the newest checkpoint of ``run_dir``."""
-    from ucgr.runfolder import open_run
+    from ucgr.openrun import open_run
 
     run = open_run(run_dir)
     return run.trainer, jax.tree.map(lambda x: x[0], run.carry)

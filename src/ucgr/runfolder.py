@@ -1,8 +1,8 @@
 """One run's folder, opened once: it owns every file the run writes and what a full disk means.
 
 ``RunFolder(path, resume)`` checks the folder is writable and, for a new run, that it holds no
-earlier run; then the driver only says what happened (``write_config``, ``resume_from``, ``record``,
-``frame``, ``checkpoint``, ``finish``). Each write that fails for lack of space (ENOSPC, a quota)
+earlier run; then the driver only says what happened (``start``, ``evaluated``, ``checkpoint``,
+``finish``). Each write that fails for lack of space (ENOSPC, a quota)
 becomes one ``DiskFull`` line naming what was being written, what the folder kept and how to go on.
 """
 
@@ -18,11 +18,11 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 import jax
-import numpy as np
 
 from ucgr import checkpoint as ckpt
 from ucgr.errors import ConfigError, DiskFull
-from ucgr.rundir import MetricsWriter, write_config
+from ucgr.config import resolved_summary
+from ucgr.rundir import METRICS_CSV, METRICS_JSONL, changed_settings, read_metrics, write_config
 
 _NO_SPACE = (_errno.ENOSPC, _errno.EDQUOT)
 
@@ -78,6 +78,92 @@ def load_params(path: Path, learner_state):
 
     got = serialization.from_bytes(_params(learner_state), Path(path).read_bytes())
     return learner_state._replace(**got)
+
+
+def _fmt(v) -> str:
+    return f"{v:.6g}" if isinstance(v, float) else str(v)
+
+
+class MetricsWriter:
+    """Appends rows to metrics.csv and metrics.jsonl; each row is written whole and synced."""
+
+    def __init__(self, run_dir: Path):
+        run_dir = Path(run_dir)
+        self.run_dir = run_dir
+        self.csv_path = run_dir / METRICS_CSV
+        self.jsonl_path = run_dir / METRICS_JSONL
+        self.columns = None
+
+    def read(self) -> list[dict]:
+        return read_metrics(self.run_dir)
+
+    def truncate(self, evals: int) -> list[dict]:
+        """Keep only rows of evaluations <= evals (those after a checkpoint are redone on resume)."""
+        rows = [r for r in self.read() if r["eval"] <= evals]
+        self.columns = list(rows[0].keys()) if rows else None
+        # Written beside and renamed over: a failed write (a full disk) leaves the old files as they were.
+        tmps = [(path, path.with_name(path.name + ".tmp")) for path in (self.csv_path, self.jsonl_path)]
+        try:
+            if rows:
+                for (_, tmp), (_, text) in zip(tmps, self._texts(rows, header=True)):
+                    with open(tmp, "w") as f:
+                        f.write(text)
+                        f.flush()
+                        os.fsync(f.fileno())
+            for path, tmp in tmps:
+                if rows:
+                    os.replace(tmp, path)
+                else:
+                    path.unlink(missing_ok=True)
+        finally:
+            for _, tmp in tmps:
+                tmp.unlink(missing_ok=True)
+        return rows
+
+    def texts(self, rows: list[dict]) -> list[tuple[Path, str]]:
+        """(file, text to append) for each of the two files."""
+        if self.columns is None:
+            self.columns = list(rows[0].keys())
+        return self._texts(rows, header=not self.csv_path.exists())
+
+    def _texts(self, rows, header: bool):
+        csv_text = (",".join(self.columns) + "\n" if header else "") + "".join(
+            ",".join(_fmt(r[c]) for c in self.columns) + "\n" for r in rows)
+        json_text = "".join(json.dumps(r) + "\n" for r in rows)
+        return [(self.csv_path, csv_text), (self.jsonl_path, json_text)]
+
+    def write(self, rows: list[dict]):
+        """Append ``rows`` to both files, or (an OSError, e.g. a full disk) to neither: each file is
+        cut back to what it held before, so only whole rows remain, and the error is raised."""
+        texts = self.texts(rows)
+        before = []
+        try:
+            for path, text in texts:
+                before.append((path, path.stat().st_size if path.exists() else None))
+                with open(path, "a") as f:
+                    f.write(text)
+                    f.flush()
+                    os.fsync(f.fileno())
+        except OSError:
+            for path, size in before:
+                with contextlib.suppress(OSError):
+                    if size is None:
+                        path.unlink(missing_ok=True)
+                    else:
+                        os.truncate(path, size)
+            raise
+
+
+class Start(NamedTuple):
+    """What a run starts from: the checkpoints' disk line, config.json's resolved settings, and on a
+    resume the checkpoint's carry, position and file and the metrics rows kept up to it."""
+    disk_line: str
+    resolved: dict
+    rows: list
+    carry: Any = None
+    evaluation: int = 0
+    chunk: int = 0
+    checkpoint: Path | None = None
 
 
 class RunFolder:
@@ -136,9 +222,21 @@ class RunFolder:
                               f"--buffer-size, or choose another --run-dir")
         return line
 
-    def write_config(self, cfg, seeds, resolved: dict):
-        with self.guard("config.json"):
-            write_config(self.path, cfg, seeds, resolved)
+    def start(self, cfg, seeds, resolved_cfg, like, filled_rounds: int, resume: bool) -> Start:
+        """Before compiling: the checkpoints' disk checked (``like``: the carry's shapes, its buffer
+        holding at most ``filled_rounds`` rounds), config.json written (a new run, or a resume whose
+        settings changed: it then says what the run goes on with, resumes.jsonl what changed), and on a
+        resume the last checkpoint loaded."""
+        disk_line = self.check_disk(cfg.keep_checkpoints, ckpt.size_bound(like, filled_rounds * cfg.unroll_length))
+        changed = changed_settings(self.path, cfg) if resume else None
+        resolved = resolved_summary(resolved_cfg)
+        if not resume or changed:
+            with self.guard("config.json"):
+                write_config(self.path, cfg, seeds, resolved)
+        if not resume:
+            return Start(disk_line, resolved, [])
+        carry, e0, q0, found, rows = self.resume_from(like, changed)
+        return Start(disk_line, resolved, rows, carry, e0, q0, found)
 
     def resume_from(self, like, changed: dict | None):
         """The last checkpoint (carry, evaluation, chunk, file), the metrics rows cut back to it, and a
@@ -152,24 +250,25 @@ class RunFolder:
                                     "time": _dt.datetime.now().isoformat(timespec="seconds")}) + "\n")
         return carry, e0, q0, found, rows
 
-    def record(self, rows: list[dict], evaluation: int):
-        """One whole row per seed of an evaluation, in both metrics files (flushed and fsynced)."""
+    def evaluated(self, rows: list[dict], evaluation: int, trainer, picture, carry, keep: int) -> Path | None:
+        """An evaluation's files: one whole row per seed in both metrics files (flushed and fsynced),
+        its curriculum frame (returned; None for a task without a layout) and, where ``carry`` is
+        given, a checkpoint (``keep`` kept)."""
         need = sum(len(t.encode()) for _, t in self.writer.texts(rows))
         with self.guard(f"the metrics rows of evaluation {evaluation}", need=need):
             self.writer.write(rows)
+        frame = None
+        if trainer.task.layout is not None:
+            from ucgr.frames import curriculum_frame
 
-    def frame(self, trainer, index: int, picture) -> Path | None:
-        """The curriculum frame of evaluation ``index`` (None for a task without a layout)."""
-        if trainer.task.layout is None:
-            return None
-        from ucgr.frames import curriculum_frame
-
-        frames = self.path / "curriculum"
-        with self.guard(f"the curriculum frame of evaluation {index}", frames):
-            frames.mkdir(exist_ok=True)
-            path = frames / f"eval_{index:03d}.png"
-            curriculum_frame(trainer, picture, path, index)
-        return path
+            frames = self.path / "curriculum"
+            with self.guard(f"the curriculum frame of evaluation {evaluation}", frames):
+                frames.mkdir(exist_ok=True)
+                frame = frames / f"eval_{evaluation:03d}.png"
+                curriculum_frame(trainer, picture, frame, evaluation)
+        if carry is not None:
+            self.checkpoint(carry, evaluation, 0, keep)
+        return frame
 
     def checkpoint(self, carry, evaluation: int, chunk: int, keep: int, what: str | None = None) -> Path:
         with self.guard(what or f"checkpoint {ckpt._name(evaluation, chunk)}", self.ckdir):
@@ -184,29 +283,3 @@ class RunFolder:
             save_params(self.path / "params.msgpack", learner_state)
         with self.guard("summary.json"):
             (self.path / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-
-
-class OpenRun(NamedTuple):
-    trainer: Any      # the Trainer of the run's saved settings
-    carry: Any        # its newest checkpoint, every seed (leading axis)
-    seeds: list
-    evaluation: int   # evaluations done at that checkpoint
-    checkpoint: Path
-
-
-def open_run(run_dir) -> OpenRun:
-    """A finished or interrupted run from its folder: its Trainer and newest checkpoint (``ucgr
-    render``, the benchmark scripts and tests read runs through this)."""
-    from ucgr.loop import make_train
-    from ucgr.rundir import read_run, saved_config
-
-    run_dir = Path(run_dir)
-    got = read_run(run_dir)
-    if got is None:
-        raise ConfigError(f"no config.json in {run_dir}: not a run directory")
-    saved, seeds = got
-    trainer = make_train(saved_config(saved))
-    keys = jax.vmap(jax.random.PRNGKey)(np.asarray(seeds, np.uint32))
-    like = jax.eval_shape(trainer.compiled().fresh, keys)   # shapes only: nothing is compiled or allocated
-    carry, evaluation, _, path = ckpt.load_latest(run_dir / "checkpoints", like)
-    return OpenRun(trainer, carry, list(seeds), evaluation, path)

@@ -21,10 +21,9 @@ from typing import Sequence
 import jax
 import numpy as np
 
-from ucgr.config import Config, ratio_text, resolved_summary, validated
-from ucgr.errors import ConfigError, Interrupted, NonFiniteError
-from ucgr import checkpoint as ckpt
-from ucgr.rundir import changed_settings
+from ucgr import drive
+from ucgr.config import Config, ratio_text, validated
+from ucgr.errors import Interrupted, NonFiniteError
 from ucgr.runfolder import RunFolder
 
 
@@ -44,49 +43,6 @@ class RunResult:
 def default_run_dir(cfg: Config) -> Path:
     stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
     return Path("runs") / f"{stamp}-{cfg.env}-{cfg.method}-s{cfg.seed}"
-
-
-def _chunk_bounds(rounds: int, target: int = 10) -> list[int]:
-    """Round offsets that split an evaluation interval into ``min(target, rounds)`` near-equal chunks,
-    from 0 to ``rounds``: the progress bar, the stop check and a mid-interval checkpoint come at each.
-    The round count is traced, so chunks of unequal length run one compiled program (an interval of
-    a prime number of rounds is not one long chunk)."""
-    n = max(1, min(target, rounds))
-    return [q * rounds // n for q in range(n + 1)]
-
-
-def _physical_memory() -> int | None:
-    try:
-        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
-    except (ValueError, OSError, AttributeError):
-        return None
-
-
-def _state_bytes(carry_shape) -> int:
-    """Bytes of the training state (what a checkpoint holds), from its shapes alone."""
-    return sum(int(np.prod(x.shape)) * x.dtype.itemsize for x in jax.tree.leaves(carry_shape))
-
-
-def _check_position(carry, name: str, rounds: int, steps_per_round: int) -> None:
-    """A checkpoint's environment steps match the round its name says (a release that split the
-    evaluation interval into other chunks would resume from the wrong round)."""
-    steps = np.asarray(jax.device_get(carry.env_steps)).ravel()
-    if not np.all(steps == rounds * steps_per_round):
-        raise ConfigError(f"checkpoint {name} holds {int(steps[0]):,} environment steps per seed, not the "
-                          f"{rounds * steps_per_round:,} its chunk number means here (written by a release that "
-                          f"split evaluation intervals differently); remove it to resume from the one before")
-
-
-def _check_memory(cfg: Config, need: int, n_seeds: int) -> None:
-    """Refuse, before compiling, a run whose training state alone cannot fit in this machine's memory
-    (the replay buffer dominates it: buffer_size x (observation + goal) floats per seed)."""
-    have = _physical_memory()
-    if have and cfg.devices == 1 and need > 0.8 * have:
-        per_seed = need / n_seeds / 2 ** 30
-        raise ConfigError(
-            f"the training state needs {need / 2 ** 30:.1f} GiB ({per_seed:.1f} GiB per seed, mostly the replay "
-            f"buffer of {cfg.buffer_size} transitions) but this machine has {have / 2 ** 30:.1f} GiB; "
-            f"lower --buffer-size or --num-seeds")
 
 
 def run(cfg: Config, seeds: Sequence[int] | None = None, progress: bool = True,
@@ -118,44 +74,37 @@ def _run(cfg, seeds, progress, run_dir, resume, stop) -> RunResult:
     loggers.check(cfg.log)
     constrain, place = parallel.placement(cfg)
     trainer = make_train(cfg, constrain)
-    resolved = resolved_summary(trainer.cfg)
-    changed = changed_settings(folder.path, cfg) if resume else None
-    if not resume or changed:
-        # On a resume with --allow-change, config.json says what the run goes on with (resumes.jsonl what changed).
-        folder.write_config(cfg, seeds, resolved)
-    keys = jax.vmap(jax.random.PRNGKey)(np.asarray(seeds, np.uint32))
     pieces = trainer.compiled()
+    keys = jax.vmap(jax.random.PRNGKey)(np.asarray(seeds, np.uint32))
     like = jax.eval_shape(pieces.fresh, keys)   # shapes only: nothing is compiled or allocated
-    _check_memory(cfg, _state_bytes(like), len(seeds))
+    drive.check_memory(cfg, like, len(seeds))
+    bounds = drive.chunk_bounds(trainer.rounds_per_eval)
     # The buffer holds at most the run's own transitions: a short run's checkpoints stay small.
-    filled = (cfg.prefill_rounds + trainer.total_rounds) * cfg.unroll_length
-    disk_line = folder.check_disk(cfg.keep_checkpoints, ckpt.size_bound(like, filled))
-    bounds = _chunk_bounds(trainer.rounds_per_eval)
-    result = RunResult(run_dir=folder.path)
-    e0, q0 = 0, 0
+    begun = folder.start(cfg, seeds, trainer.cfg, like, cfg.prefill_rounds + trainer.total_rounds, resume)
+    result = RunResult(run_dir=folder.path, rows=begun.rows)
+    e0, q0 = begun.evaluation, begun.chunk
+    done_rounds = cfg.prefill_rounds + e0 * trainer.rounds_per_eval + bounds[q0]
     if resume:
-        carry, e0, q0, found, result.rows = folder.resume_from(like, changed)
-        carry = place(carry)
-        _check_position(carry, found.name, cfg.prefill_rounds + e0 * trainer.rounds_per_eval + bounds[q0],
-                        cfg.steps_per_round)
+        carry = place(begun.carry)
+        drive.check_position(carry, begun.checkpoint.name, done_rounds, cfg.steps_per_round)
     t_start = time.perf_counter()
-    done_steps = (cfg.prefill_rounds + e0 * trainer.rounds_per_eval + bounds[q0]) * cfg.steps_per_round * len(seeds)
     # steps done before this start count as initial, not as progress: the rate stays true on a resume
     bar = tqdm(total=trainer.total_steps * len(seeds), unit="step", unit_scale=True, dynamic_ncols=True,
-               disable=not progress, desc=f"{cfg.env} {cfg.method}", initial=done_steps)
+               disable=not progress, desc=f"{cfg.env} {cfg.method}",
+               initial=done_rounds * cfg.steps_per_round * len(seeds))
     if not resume:
         carry = pieces.chunk(place(pieces.fresh(keys)), 0, cfg.prefill_rounds, False)
         carry = jax.block_until_ready(pieces.after_prefill(carry))
     if stop.requested:   # before the first chunk: nothing trained since the start or the checkpoint
         bar.close()
-        raise Interrupted(f"interrupted before training resumed; {found.name} is unchanged. Resume with: ucgr "
-                          f"train --resume {folder.path}" if resume else
+        raise Interrupted(f"interrupted before training resumed; {begun.checkpoint.name} is unchanged. Resume "
+                          f"with: ucgr train --resume {folder.path}" if resume else
                           "interrupted before training started: nothing to save; run the same command again")
     bar.write(f"{cfg.env} {cfg.method}: {ratio_text(trainer.cfg)}")
-    bar.write(disk_line)
+    bar.write(begun.disk_line)
     if resume:
-        bar.write(f"resumed from {found.name}: evaluation {e0}, chunk {q0}")
-    clock = _Clock(t_start)
+        bar.write(f"resumed from {begun.checkpoint.name}: evaluation {e0}, chunk {q0}")
+    clock = drive.Clock(t_start)
     live = loggers.make(cfg.log, folder.path, seeds)
     for e in range(e0, cfg.num_evals):
         carry = _interval(carry, e, q0 if e == e0 else 0, bounds, trainer, pieces, folder, bar, stop, clock, seeds)
@@ -166,14 +115,13 @@ def _run(cfg, seeds, progress, run_dir, resume, stop) -> RunResult:
         rows = [{"seed": s, "eval": e + 1, "env_steps": steps, "wall_time": round(time.perf_counter() - t_start, 3),
                  "steps_per_sec": round(clock.sps, 1), **{k: float(v[i]) for k, v in metrics.items()
                                                           if k != "env_steps"}} for i, s in enumerate(seeds)]
-        folder.record(rows, e + 1)
         result.rows.extend(rows)
+        keep = (e + 1) % cfg.checkpoint_every == 0 or e + 1 == cfg.num_evals
+        frame = folder.evaluated(rows, e + 1, trainer, jax.tree.map(lambda x: x[0], picture),
+                                 carry if keep else None, cfg.keep_checkpoints)
         live.rows(rows)
-        frame = folder.frame(trainer, e + 1, jax.tree.map(lambda x: x[0], picture))
         if frame is not None:
             live.image("curriculum", frame, steps)
-        if (e + 1) % cfg.checkpoint_every == 0 or e + 1 == cfg.num_evals:
-            folder.checkpoint(carry, e + 1, 0, cfg.keep_checkpoints)
         bar.set_postfix({"sps": f"{clock.sps:,.0f}", "easy": f"{np.mean(metrics['easy/success']):.2f}",
                          "hard": f"{np.mean(metrics['hard/success']):.2f}"}, refresh=True)
     bar.close()
@@ -182,30 +130,10 @@ def _run(cfg, seeds, progress, run_dir, resume, stop) -> RunResult:
     result.env_steps = int(np.asarray(carry.env_steps)[0])
     folder.finish(carry.learner, {
         "wall_time": result.wall_time, "time_to_first_update": result.compile_time, "env_steps": result.env_steps,
-        "steps_per_sec": clock.sps, "seeds": seeds, "env_steps_per_update": resolved["env_steps_per_update"],
+        "steps_per_sec": clock.sps, "seeds": seeds, "env_steps_per_update": begun.resolved["env_steps_per_update"],
         "final": {k: v for k, v in result.rows[-1].items() if "/" in k},
-        "eval_goal_first_found": _first_found(trainer, carry, seeds)})
+        "eval_goal_first_found": drive.first_found(trainer.found_slices, carry, seeds)})
     return result
-
-
-@dataclass
-class _Clock:
-    """When the first update came (compilation included) and the training rate since, chunk by chunk."""
-    t_start: float
-    first_update: float | None = None
-    train_time: float = 0.0
-    trained_steps: int = 0
-
-    def chunk(self, seconds: float, steps: int):
-        if self.first_update is None:
-            self.first_update = time.perf_counter() - self.t_start
-        else:
-            self.train_time += seconds
-            self.trained_steps += steps
-
-    @property
-    def sps(self) -> float:
-        return self.trained_steps / self.train_time if self.trained_steps else float("nan")
 
 
 def _interval(carry, e, q_first, bounds, trainer, pieces, folder, bar, stop, clock, seeds):
@@ -236,11 +164,3 @@ def _interval(carry, e, q_first, bounds, trainer, pieces, folder, bar, stop, clo
             raise Interrupted(f"interrupted; checkpoint {path.name} written. Resume with: "
                               f"ucgr train --resume {folder.path}")
     return carry
-
-
-def _first_found(trainer, carry, seeds) -> dict:
-    """Per evaluation set and seed, the env step at which each of its goals was first achieved in
-    training (None: never), from the carry's record."""
-    found = np.asarray(jax.device_get(carry.first_found))
-    return {name: {str(s): [int(v) if v >= 0 else None for v in found[i, sl]] for i, s in enumerate(seeds)}
-            for name, sl in trainer.found_slices.items()}

@@ -8,6 +8,7 @@
     ucgr table --summary DIR ...   # the README's table (IQM and interval per method, ucgr.verdicts)
     ucgr table --claims DIR ...    # the paper's claims and their verdicts (ucgr.verdicts)
     ucgr table --corr DIR ...      # what the curricula's scores track
+    ucgr table --file benchmarks/data/cell-sizes.txt   # a benchmark's committed table, verbatim
 
 One row per run folder (a sweep cell: its seeds together): the settings that differ between the
 rows, final success (mean ± std over seeds), how many seeds reached 0.5, the mean env steps to a
@@ -136,6 +137,8 @@ def _make(args, root=Path(".")):
     """The table a marker's arguments name."""
     if args and args[0] == "--final":
         return final_table([root / a for a in args[1:]])
+    if args and args[0] == "--file":   # a committed benchmark's table, as its script wrote it
+        return (root / args[1]).read_text().rstrip("\n")
     if args and args[0] in ("--summary", "--claims", "--corr"):
         from ucgr import verdicts
 

@@ -1,0 +1,45 @@
+"""What a sweep's driver shows while cells run elsewhere: one line per running cell (its steps and
+success so far) and a total, read from the cells' own metrics files (never from a worker's output,
+which a cluster keeps on the worker)."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from ucgr.rundir import read_metrics
+
+
+def cell_line(d: Path, steps_total: int, sets) -> tuple[str, int]:
+    """``'<cell>: 40,960 / 200,000 steps, success easy 0.31'`` and the steps done (0 before the first row)."""
+    rows = read_metrics(d)
+    if not rows:
+        return f"{d.name}: starting", 0
+    last = [r for r in rows if r["eval"] == rows[-1]["eval"]]
+    steps = int(last[0]["env_steps"])
+    success = " ".join(f"{s} {sum(r.get(f'{s}/success', 0.0) for r in last) / len(last):.2f}" for s in sets)
+    return f"{d.name}: {steps:,} / {steps_total:,} steps, success {success}", steps
+
+
+class Board:
+    """Prints the running cells' lines and the total when they change, at most every ``every`` seconds."""
+
+    def __init__(self, out: Path, cells, echo, every: float = 10.0, on: bool = True):
+        self.out, self.cells, self.echo, self.every, self.on = out, {c.name: c for c in cells}, echo, every, on
+        self.last_text, self.last_time = None, 0.0
+
+    def show(self, running: set, finished: int, force: bool = False):
+        if not self.on or (not force and time.monotonic() - self.last_time < self.every):
+            return
+        lines, done_steps = [], 0
+        for name, c in self.cells.items():
+            if name in running:
+                line, steps = cell_line(self.out / name, c.cfg.steps, c.eval_sets)
+                lines.append("  " + line)
+                done_steps += steps * len(c.seeds)
+        text = "\n".join(lines + [f"  total: {finished} of {len(self.cells)} cells finished, {len(running)} running; "
+                                  f"{done_steps:,} steps of the running cells"])
+        self.last_time = time.monotonic()
+        if text != self.last_text:
+            self.echo(text)
+            self.last_text = text

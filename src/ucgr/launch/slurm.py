@@ -1,0 +1,101 @@
+"""``--launcher slurm``: the cells as one SLURM job array through submitit (``cluster='local'``: its
+local executor, the same jobs as subprocesses of this machine, for tests and trials without SLURM).
+A job that is preempted or reaches ``--slurm-time`` gets SLURM's warning signal; submitit then
+calls the job's ``checkpoint`` and requeues it, and the requeued job resumes its cell from the
+cell's last checkpoint (``run_cell_here``, the path of ``ucgr train --resume``)."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+from ucgr.errors import ConfigError
+from ucgr.launch.cell import run_cell_here
+from ucgr.launch.progress import Board
+
+
+def _import_submitit():
+    try:
+        import submitit
+    except ImportError:
+        raise ConfigError("--launcher slurm needs submitit: pip install -c requirements.lock -e \".[cluster]\"") from None
+    return submitit
+
+
+class CellJob:
+    """A cell as a submitit job; checkpointable: requeued as the same call, which resumes the cell."""
+
+    def __call__(self, cell_dict: dict, run_dir: str, fast: bool) -> dict:
+        return run_cell_here(cell_dict, run_dir, fast)
+
+    def checkpoint(self, *args, **kwargs):
+        # The training state is on disk already (the cell's checkpoints/): the same call resumes it.
+        import submitit
+
+        return submitit.helpers.DelayedSubmission(self, *args, **kwargs)
+
+
+class Slurm:
+    name = "slurm"
+
+    def __init__(self, partition: str | None = None, time_min: int = 24 * 60, cell_gpus: int = 0, cell_cpus: int = 1,
+                 requeues: int = 3, fast: bool = False, progress: bool = True, cluster: str = "slurm"):
+        self.partition, self.time_min, self.cell_gpus, self.cell_cpus = partition, time_min, cell_gpus, cell_cpus
+        self.requeues, self.fast, self.progress, self.cluster = requeues, fast, progress, cluster
+        self.jobs = {}
+
+    def check(self, out: Path) -> None:
+        _import_submitit()
+        if self.cluster == "slurm" and shutil.which("sbatch") is None:
+            raise ConfigError("--launcher slurm: no SLURM here (sbatch is not on PATH); run the sweep from a "
+                              "SLURM login node")
+
+    def executor(self, out: Path):
+        submitit = _import_submitit()
+        ex = submitit.AutoExecutor(folder=str(Path(out).resolve() / "submitit" / "%j"), cluster=self.cluster,
+                                   max_num_timeout=self.requeues)
+        params = dict(timeout_min=self.time_min, cpus_per_task=self.cell_cpus, name="ucgr-cell")
+        if self.cell_gpus:
+            params["gpus_per_node"] = self.cell_gpus
+        if self.partition:
+            params["slurm_partition"] = self.partition
+        ex.update_parameters(**params)
+        return ex
+
+    def run(self, todo, out: Path, finished, status, echo) -> None:
+        ex = self.executor(out)
+        job = CellJob()
+        with ex.batch():   # one job array
+            pairs = [(ex.submit(job, c.to_dict(), str(Path(out).resolve() / c.name), self.fast), c) for c, _ in todo]
+        self.jobs = {c.name: j for j, c in pairs}
+        for j, c in pairs:
+            status.set(c.name, state="queued", job=str(j.job_id))
+        echo(f"submitted {len(pairs)} cells as {self.cluster} jobs {pairs[0][0].job_id.split('_')[0] if pairs else ''}")
+        board = Board(out, [c for _, c in pairs], echo, on=self.progress)
+        pending, n = dict(pairs), 0
+        import time
+
+        try:
+            while pending:
+                running = {c.name for j, c in pending.items() if (out / c.name / "config.json").is_file()}
+                board.show(running, n)
+                for j in [j for j in pending if j.done()]:
+                    c = pending.pop(j)
+                    n += 1
+                    try:
+                        info = j.result()
+                    except Exception as e:   # the job failed outside the cell (or ran out of requeues)
+                        info = {"state": "failed", "error": f"{type(e).__name__}: {' '.join(str(e).split())[:300]}",
+                                "wall_time": 0.0}
+                    finished(n, c, info)
+                time.sleep(1.0)
+        except BaseException:
+            for j, c in pending.items():
+                j.cancel(check=False)
+                status.set(c.name, state="interrupted")
+            echo("stopping: the cells' jobs were cancelled; each resumes from its last checkpoint when the same "
+                 "command runs again")
+            raise
+
+    def close(self):
+        pass
