@@ -36,8 +36,8 @@ def check(suite: str, env: str, scale: str, rounds: int) -> dict:
     stats = jax.devices()[0].memory_stats() or {}
     peak = stats.get("peak_bytes_in_use")
     return {"cell": c.name, "seeds": len(c.seeds), "first update (s)": f"{first:.0f}", "env steps/s": f"{sps:,.0f}",
-            "estimate: state (GiB)": f"{size.state / 2 ** 30:.2f}",
-            "device peak (GiB)": f"{peak / 2 ** 30:.2f}" if peak else "n/a (this backend keeps no count)"}
+            "estimate: state (MiB)": f"{size.state / 2 ** 20:,.0f}",
+            "device peak (MiB)": f"{peak / 2 ** 20:,.0f}" if peak else "n/a (this backend keeps no count)"}
 
 
 def main(argv=None):

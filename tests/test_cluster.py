@@ -119,16 +119,18 @@ def test_submitit_local_runs_the_grid_and_a_preempted_job_requeues_and_resumes(l
     assert [c.name for c in cells] == NAMES
     launcher = launch.make("slurm", slurm_cluster="local", fast=True, progress=False, slurm_time=30)
 
-    def preempt():
-        launcher.jobs[VICTIM]._interrupt()   # the signal SLURM sends before preempting or timing out
-        return True
+    def preempt():   # what SLURM sends a job's task before preempting it or at its time limit
+        pid = json.loads((out / VICTIM / "worker.json").read_text())["pid"]
+        os.kill(pid, signal.SIGUSR2)
+        return pid
 
     watcher, seen = _when_checkpointed(out / VICTIM, preempt)
     sw.run_sweep(cells, out, fast=True, launcher=launcher, echo=lambda s: None)
     watcher.join(timeout=5)
     assert seen.get("acted") and seen["evals_then"] < TINY["num_evals"]
     worker = json.loads((out / VICTIM / "worker.json").read_text())
-    assert worker["attempt"] == 2 and worker["resumed"]
+    assert worker["attempt"] == 2 and worker["resumed"] and worker["pid"] != seen["acted"]
+    assert len((out / VICTIM / "resumes.jsonl").read_text().splitlines()) == 1
     _same_folder(out, ref)
 
 

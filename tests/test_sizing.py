@@ -46,4 +46,4 @@ def test_the_dry_run_lists_each_cells_memory_and_disk(capsys):
     names = [c.name for c in sw.suite_cells("pointmaze", "smoke", tasks=["pointmaze-u"], methods=["ucgr", "crl"])[0]]
     assert len(lines) == len(names) + 1 and lines[-1].startswith(f"{len(names)} cells")
     for name, line in zip(names, lines):
-        assert line.startswith(name) and " state " in line and "GiB" in line and " checkpoints " in line
+        assert line.startswith(name) and " state " in line and "iB" in line and " checkpoints " in line

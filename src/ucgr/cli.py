@@ -16,7 +16,7 @@ from pathlib import Path
 import click
 
 from ucgr.config import Config, SETTINGS, from_dict, load_config_file, validate
-from ucgr.errors import ConfigError, Fault, SweepFailed, closest
+from ucgr.errors import ConfigError, Fault, SweepFailed
 from ucgr.rundir import resume_settings
 
 
@@ -238,23 +238,6 @@ def plot(dirs, metrics, eval_set, out, title):
         click.echo(f"wrote {p}")
 
 
-def _parse_set(items) -> dict:
-    grid = {}
-    for it in items:
-        key, eq, vals = it.partition("=")
-        key = key.strip().replace("-", "_")
-        if not eq or not key or not vals.strip():
-            raise ConfigError(f"--set takes KEY=V1,V2,...; got '{it}'")
-        if key not in SETTINGS:
-            raise ConfigError(f"--set: unknown setting '{key}'{closest(key, SETTINGS)}")
-        grid[key] = [v.strip() for v in vals.split(",") if v.strip()]
-    return grid
-
-
-def _split(values) -> list[str]:
-    return [x.strip() for v in values for x in v.split(",") if x.strip()]
-
-
 @cli.command()
 @click.option("--suite", type=str, default=None,
               help="one of the paper's experiments: pointmaze, antmaze-substate, antmaze-full, navix")
@@ -304,29 +287,8 @@ def sweep(suite, scale, envs_, methods, goals, seeds, first_seed, sets, config_f
     """
     from ucgr import sweep as sw
 
-    grid = _parse_set(sets)
-    single = {k: v[0] for k, v in grid.items() if len(v) == 1}
-    grid = {k: v for k, v in grid.items() if len(v) > 1}
-    file_settings = load_config_file(config_file) if config_file else {}
-    for k in file_settings:
-        if k.replace("-", "_") in sw._RESERVED:
-            raise ConfigError(f"config file: '{k}' is set by the sweep itself")
-    overrides = {**{k.replace("-", "_"): v for k, v in file_settings.items()}, **single}
-    envs_, methods, goals = _split(envs_), _split(methods), _split(goals)
-    if suite:
-        cells, sc = sw.suite_cells(suite, scale, tasks=envs_, methods=methods, goals=goals, seeds=seeds,
-                                   overrides=overrides, grid=grid, seed0=first_seed)
-        fast = sc.fast_compile if fast_compile is None else fast_compile
-        jobs = jobs or sc.jobs
-        out = Path(out or f"sweeps/{suite}-{scale}")
-    else:
-        if not envs_:
-            raise ConfigError("ucgr sweep needs --suite NAME or --env TASK[,TASK...]")
-        cells = sw.expand(envs_, methods or ["crl", "ucgr", "mega"], goals or ["substate"], seeds or 1,
-                          overrides, grid, seed0=first_seed)
-        fast = bool(fast_compile)
-        jobs = jobs or 1
-        out = Path(out or "sweeps/custom")
+    cells, fast, jobs, out = sw.plan(suite, scale, envs_, methods, goals, seeds, first_seed, sets, config_file,
+                                     out, jobs, fast_compile)
     from ucgr import launch
 
     runner_of_cells = launch.make(launcher, jobs=jobs, fast=fast, progress=not quiet, address=address,

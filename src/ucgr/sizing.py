@@ -43,7 +43,9 @@ def cell_size(cfg, seeds) -> CellSize:
 
 
 def _gib(n: int) -> str:
-    return f"{n / 2 ** 30:.2f} GiB"
+    from ucgr.runfolder import gib
+
+    return gib(n)
 
 
 def size_cells(cells, device_gib: float | None = None) -> list[str]:

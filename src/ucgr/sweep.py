@@ -29,7 +29,7 @@ from ucgr.cache import fast_compile_vars
 from ucgr.launch.cell import DONE, cell_state, environ
 from ucgr import rundir, tasks
 from ucgr.config import Config, EVAL_SETS, SETTINGS, from_dict, validate
-from ucgr.errors import ConfigError, DiskFull, SweepFailed
+from ucgr.errors import ConfigError, DiskFull, SweepFailed, closest
 
 # Settings a sweep controls itself: not allowed in --set.
 _RESERVED = {"method", "env", "goal", "seed", "run_dir"}
@@ -252,3 +252,49 @@ def _run_sweep(cells, out, launcher, echo) -> dict:
     if failed:
         raise SweepFailed(f"{len(failed)} of {len(cells)} cells failed: {', '.join(failed)}; see {out / 'status.json'}")
     return outcome
+
+
+# ------------------------------------------------------------------------------------------------
+# The command line's grid
+
+def _parse_set(items) -> dict:
+    grid = {}
+    for it in items:
+        key, eq, vals = it.partition("=")
+        key = key.strip().replace("-", "_")
+        if not eq or not key or not vals.strip():
+            raise ConfigError(f"--set takes KEY=V1,V2,...; got '{it}'")
+        if key not in SETTINGS:
+            raise ConfigError(f"--set: unknown setting '{key}'{closest(key, SETTINGS)}")
+        grid[key] = [v.strip() for v in vals.split(",") if v.strip()]
+    return grid
+
+
+def _split(values) -> list[str]:
+    return [x.strip() for v in values for x in v.split(",") if x.strip()]
+
+
+def plan(suite, scale, envs_, methods, goals, seeds, first_seed, sets, config_file, out, jobs, fast_compile):
+    """``ucgr sweep``'s arguments as (cells, fast compile, jobs, OUT): a suite's grid, or one of
+    ``--env/--method/--goal/--set`` (a ``--set`` of several values is one more grid axis)."""
+    from ucgr.config import load_config_file
+
+    grid = _parse_set(sets)
+    single = {k: v[0] for k, v in grid.items() if len(v) == 1}
+    grid = {k: v for k, v in grid.items() if len(v) > 1}
+    file_settings = load_config_file(config_file) if config_file else {}
+    for k in file_settings:
+        if k.replace("-", "_") in _RESERVED:
+            raise ConfigError(f"config file: '{k}' is set by the sweep itself")
+    overrides = {**{k.replace("-", "_"): v for k, v in file_settings.items()}, **single}
+    envs_, methods, goals = _split(envs_), _split(methods), _split(goals)
+    if suite:
+        cells, sc = suite_cells(suite, scale, tasks=envs_, methods=methods, goals=goals, seeds=seeds,
+                                overrides=overrides, grid=grid, seed0=first_seed)
+        return (cells, sc.fast_compile if fast_compile is None else fast_compile, jobs or sc.jobs,
+                Path(out or f"sweeps/{suite}-{scale}"))
+    if not envs_:
+        raise ConfigError("ucgr sweep needs --suite NAME or --env TASK[,TASK...]")
+    cells = expand(envs_, methods or ["crl", "ucgr", "mega"], goals or ["substate"], seeds or 1, overrides, grid,
+                   seed0=first_seed)
+    return cells, bool(fast_compile), jobs or 1, Path(out or "sweeps/custom")
