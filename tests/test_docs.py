@@ -81,10 +81,12 @@ def test_every_figure_the_docs_show_or_name_is_in_the_repository():
     root = Path(__file__).resolve().parents[1]
     text = (root / "docs" / "results.md").read_text()
     shown = [root / "docs" / p for p in re.findall(r"!\[[^\]]*\]\(([^)]+)\)", text)]
-    named = [root / p.rstrip("/") for p in re.findall(r"docs/figures/[\w./=-]+", text)]
+    named = [p.rstrip("/") for p in re.findall(r"docs/figures/[\w./=*-]+", text)]
     assert shown, "docs/results.md shows no figure"
-    for p in shown + named:
-        assert p.exists(), f"docs/results.md refers to {p.relative_to(root)}, which is missing"
+    for p in shown:
+        assert p.exists(), f"docs/results.md shows {p.relative_to(root)}, which is missing"
+    for p in named:   # a folder, or a pattern of them (a command's glob) that matches at least one
+        assert list(root.glob(p)), f"docs/results.md refers to {p}, which matches nothing"
     if (root / ".git").exists():
         tracked = subprocess.run(["git", "-C", str(root), "ls-files", "docs/figures"], capture_output=True,
                                  text=True).stdout.split()
