@@ -56,6 +56,8 @@ def test_navix_empty_three_seeds_at_the_defaults(tmp_path, user_environ, method)
     assert len(last) == 3 and all(v >= 0.9 for v in last.values()), last
 
 
+# Slow (about 200 s beside the suite): CI keeps ucgr's Navix check and crl's point-maze one within 10 minutes.
+@pytest.mark.slow
 def test_achieved_control_learns_navix_empty(tmp_path, user_environ):
     """The control (uniform achieved goals), three seeds vmapped at the defaults: at least two end at
     success >= 0.9 on navix-empty within 80k steps per seed. Measured at 80k: seeds 0-2 all at 1.00,
