@@ -27,7 +27,7 @@ def main(argv=None):
     ap.add_argument("--scale", default="paper")
     ap.add_argument("--suite", action="append", default=None)
     a = ap.parse_args(argv)
-    print(f"| suite | cell | seeds | steps | training state (GiB) | checkpoint (GiB) |")
+    print("| suite | cell | seeds | steps | training state (GiB) | checkpoint (GiB) |")
     print("|---|---|---|---|---|---|")
     for suite in a.suite or list(suites.SUITES):
         cells, _ = sw.suite_cells(suite, a.scale)
