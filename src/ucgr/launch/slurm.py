@@ -7,6 +7,7 @@ cell's last checkpoint (``run_cell_here``, the path of ``ucgr train --resume``).
 from __future__ import annotations
 
 import shutil
+import time
 from pathlib import Path
 
 from ucgr.errors import ConfigError
@@ -73,8 +74,6 @@ class Slurm:
         echo(f"submitted {len(pairs)} cells as {self.cluster} jobs {pairs[0][0].job_id.split('_')[0] if pairs else ''}")
         board = Board(out, [c for _, c in pairs], echo, on=self.progress)
         pending, n = dict(pairs), 0
-        import time
-
         try:
             while pending:
                 running = {c.name for j, c in pending.items() if (out / c.name / "config.json").is_file()}
