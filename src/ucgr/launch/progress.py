@@ -43,3 +43,36 @@ class Board:
         if text != self.last_text:
             self.echo(text)
             self.last_text = text
+
+
+def wait_for(pending: dict, ready, outcome, cancel, out: Path, finished, status, echo, board: Board, where: str):
+    """The driver's loop for cells running elsewhere: ``pending`` maps a handle (a Ray reference, a
+    submitit job) to its cell; ``ready()`` returns the handles that ended (waiting a little),
+    ``outcome(h)`` a finished cell's outcome (raising if the worker itself failed), ``cancel(h)``
+    stops one. Status moves queued → running when a cell's folder appears; an interrupted driver
+    cancels the rest, each resumable from its last checkpoint."""
+    pending, n = dict(pending), 0
+    try:
+        while pending:
+            done = ready(list(pending))
+            running = {c.name for c in pending.values() if (out / c.name / "config.json").is_file()}
+            for c in pending.values():
+                if c.name in running and status.cells.get(c.name, {}).get("state") == "queued":
+                    status.set(c.name, state="running")
+            board.show(running, n)
+            for h in done:
+                c = pending.pop(h)
+                n += 1
+                try:
+                    info = outcome(h)
+                except Exception as e:   # the worker failed each time (retries or requeues spent)
+                    info = {"state": "failed", "error": f"{type(e).__name__}: {' '.join(str(e).split())[:300]}",
+                            "wall_time": 0.0}
+                finished(n, c, info)
+    except BaseException:
+        for h, c in pending.items():
+            cancel(h)
+            status.set(c.name, state="interrupted")
+        echo(f"stopping: the cells still running on {where} were cancelled; each resumes from its last "
+             f"checkpoint when the same command runs again")
+        raise

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from ucgr.errors import ConfigError
 from ucgr.launch.cell import run_cell_here
-from ucgr.launch.progress import Board
+from ucgr.launch.progress import Board, wait_for
 
 
 def _import_ray():
@@ -94,32 +94,9 @@ class Ray:
             refs[task.remote(c.to_dict(), str(Path(out).resolve() / c.name), self.fast)] = c
             status.set(c.name, state="queued")
         echo(f"submitted {len(refs)} cells to Ray ({self.cell_cpus:g} CPU, {self.cell_gpus:g} GPU each)")
-        board = Board(out, [c for c, _ in todo], echo, on=self.progress)
-        pending, n = set(refs), 0
-        try:
-            while pending:
-                ready, _ = ray.wait(list(pending), num_returns=1, timeout=2.0)
-                running = {refs[r].name for r in pending if (out / refs[r].name / "config.json").is_file()}
-                for c in (refs[r] for r in pending):
-                    if c.name in running and status.cells.get(c.name, {}).get("state") == "queued":
-                        status.set(c.name, state="running")
-                board.show(running, n)
-                for r in ready:
-                    pending.discard(r)
-                    n += 1
-                    try:
-                        info = ray.get(r)
-                    except Exception as e:   # retries spent: the worker died each time
-                        info = {"state": "failed", "error": f"{type(e).__name__}: {' '.join(str(e).split())[:300]}",
-                                "wall_time": 0.0}
-                    finished(n, refs[r], info)
-        except BaseException:
-            for r in pending:   # each running cell is resumable from its last checkpoint
-                ray.cancel(r, force=True)
-                status.set(refs[r].name, state="interrupted")
-            echo("stopping: the cells still running on Ray were cancelled; each resumes from its last checkpoint "
-                 "when the same command runs again")
-            raise
+        wait_for(refs, lambda hs: ray.wait(hs, num_returns=1, timeout=2.0)[0], ray.get,
+                 lambda r: ray.cancel(r, force=True), out, finished, status, echo,
+                 Board(out, [c for c, _ in todo], echo, on=self.progress), "Ray")
 
     def close(self):
         if self.ray is not None and not self.address:

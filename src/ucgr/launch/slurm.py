@@ -12,7 +12,7 @@ from pathlib import Path
 
 from ucgr.errors import ConfigError
 from ucgr.launch.cell import run_cell_here
-from ucgr.launch.progress import Board
+from ucgr.launch.progress import Board, wait_for
 
 
 def _import_submitit():
@@ -72,29 +72,13 @@ class Slurm:
         for j, c in pairs:
             status.set(c.name, state="queued", job=str(j.job_id))
         echo(f"submitted {len(pairs)} cells as {self.cluster} jobs {pairs[0][0].job_id.split('_')[0] if pairs else ''}")
-        board = Board(out, [c for _, c in pairs], echo, on=self.progress)
-        pending, n = dict(pairs), 0
-        try:
-            while pending:
-                running = {c.name for j, c in pending.items() if (out / c.name / "config.json").is_file()}
-                board.show(running, n)
-                for j in [j for j in pending if j.done()]:
-                    c = pending.pop(j)
-                    n += 1
-                    try:
-                        info = j.result()
-                    except Exception as e:   # the job failed outside the cell (or ran out of requeues)
-                        info = {"state": "failed", "error": f"{type(e).__name__}: {' '.join(str(e).split())[:300]}",
-                                "wall_time": 0.0}
-                    finished(n, c, info)
-                time.sleep(1.0)
-        except BaseException:
-            for j, c in pending.items():
-                j.cancel(check=False)
-                status.set(c.name, state="interrupted")
-            echo("stopping: the cells' jobs were cancelled; each resumes from its last checkpoint when the same "
-                 "command runs again")
-            raise
+
+        def ready(jobs):
+            time.sleep(1.0)
+            return [j for j in jobs if j.done()]
+
+        wait_for(dict(pairs), ready, lambda j: j.result(), lambda j: j.cancel(check=False), out, finished, status,
+                 echo, Board(out, [c for _, c in pairs], echo, on=self.progress), f"{self.cluster} jobs")
 
     def close(self):
         pass
