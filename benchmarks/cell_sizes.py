@@ -12,14 +12,8 @@ from __future__ import annotations
 
 import argparse
 
-import jax
-import numpy as np
-
-from ucgr import checkpoint as ckpt
-from ucgr import suites
+from ucgr import sizing, suites
 from ucgr import sweep as sw
-from ucgr.drive import state_bytes
-from ucgr.loop import make_train
 
 
 def main(argv=None):
@@ -37,12 +31,9 @@ def main(argv=None):
             if key in seen:    # methods share a cell's shapes but for a strategy's small state
                 continue
             seen.add(key)
-            trainer = make_train(c.cfg)
-            keys = jax.vmap(jax.random.PRNGKey)(np.asarray(c.seeds, np.uint32))
-            like = jax.eval_shape(trainer.compiled().fresh, keys)
-            filled = (trainer.cfg.prefill_rounds + trainer.total_rounds) * trainer.cfg.unroll_length
+            size = sizing.cell_size(c.cfg, c.seeds)
             print(f"| {suite} | {c.cfg.env} {c.cfg.goal} | {len(c.seeds)} | {c.cfg.steps:,} | "
-                  f"{state_bytes(like) / 2 ** 30:.2f} | {ckpt.size_bound(like, filled) / 2 ** 30:.2f} |")
+                  f"{size.state / 2 ** 30:.2f} | {size.checkpoint / 2 ** 30:.2f} |")
 
 
 if __name__ == "__main__":

@@ -11,9 +11,9 @@ import argparse
 import time
 
 import jax
-import numpy as np
 
 from ucgr import sizing
+from ucgr.drive import seed_keys
 from ucgr import sweep as sw
 
 CELLS = (("navix", "navix-doorkey"), ("antmaze-substate", "antmaze-u"))
@@ -24,7 +24,7 @@ def check(suite: str, env: str, scale: str, rounds: int) -> dict:
     size = sizing.cell_size(c.cfg, c.seeds)
     trainer, like = sizing.carry_shapes(c.cfg, c.seeds)
     pieces = trainer.compiled()
-    keys = jax.vmap(jax.random.PRNGKey)(np.asarray(c.seeds, np.uint32))
+    keys = seed_keys(c.seeds)
     t0 = time.perf_counter()
     carry = pieces.chunk(pieces.fresh(keys), 0, trainer.cfg.prefill_rounds, False)
     carry = jax.block_until_ready(pieces.after_prefill(carry))

@@ -15,6 +15,11 @@ import numpy as np
 from ucgr.errors import ConfigError
 
 
+def seed_keys(seeds):
+    """One PRNG key per seed, stacked: what the vmapped pieces take."""
+    return jax.vmap(jax.random.PRNGKey)(np.asarray(seeds, np.uint32))
+
+
 def chunk_bounds(rounds: int, target: int = 10) -> list[int]:
     """Round offsets that split an evaluation interval into ``min(target, rounds)`` near-equal chunks,
     from 0 to ``rounds``: the progress bar, the stop check and a mid-interval checkpoint come at each.

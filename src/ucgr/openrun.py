@@ -6,9 +6,6 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, NamedTuple
 
-import jax
-import numpy as np
-
 from ucgr import checkpoint as ckpt
 from ucgr.errors import ConfigError
 
@@ -24,7 +21,7 @@ class OpenRun(NamedTuple):
 def open_run(run_dir) -> OpenRun:
     """A finished or interrupted run from its folder: its Trainer and newest checkpoint (``ucgr
     render``, the benchmark scripts and tests read runs through this)."""
-    from ucgr.loop import make_train
+    from ucgr.sizing import carry_shapes
     from ucgr.rundir import read_run, saved_config
 
     run_dir = Path(run_dir)
@@ -32,8 +29,6 @@ def open_run(run_dir) -> OpenRun:
     if got is None:
         raise ConfigError(f"no config.json in {run_dir}: not a run directory")
     saved, seeds = got
-    trainer = make_train(saved_config(saved))
-    keys = jax.vmap(jax.random.PRNGKey)(np.asarray(seeds, np.uint32))
-    like = jax.eval_shape(trainer.compiled().fresh, keys)   # shapes only: nothing is compiled or allocated
+    trainer, like = carry_shapes(saved_config(saved), seeds)
     carry, evaluation, _, path = ckpt.load_latest(run_dir / "checkpoints", like)
     return OpenRun(trainer, carry, list(seeds), evaluation, path)

@@ -75,7 +75,7 @@ def _run(cfg, seeds, progress, run_dir, resume, stop) -> RunResult:
     constrain, place = parallel.placement(cfg)
     trainer = make_train(cfg, constrain)
     pieces = trainer.compiled()
-    keys = jax.vmap(jax.random.PRNGKey)(np.asarray(seeds, np.uint32))
+    keys = drive.seed_keys(seeds)
     like = jax.eval_shape(pieces.fresh, keys)   # shapes only: nothing is compiled or allocated
     drive.check_memory(cfg, like, len(seeds))
     bounds = drive.chunk_bounds(trainer.rounds_per_eval)

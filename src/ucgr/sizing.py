@@ -24,13 +24,12 @@ class CellSize(NamedTuple):
 def carry_shapes(cfg, seeds):
     """The cell's Trainer and its carry as ShapeDtypeStructs (every seed)."""
     import jax
-    import numpy as np
 
+    from ucgr.drive import seed_keys
     from ucgr.loop import make_train
 
     trainer = make_train(cfg)
-    keys = jax.vmap(jax.random.PRNGKey)(np.asarray(seeds, np.uint32))
-    return trainer, jax.eval_shape(trainer.compiled().fresh, keys)
+    return trainer, jax.eval_shape(trainer.compiled().fresh, seed_keys(seeds))   # nothing compiled or allocated
 
 
 def cell_size(cfg, seeds) -> CellSize:
