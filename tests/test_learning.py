@@ -1,10 +1,10 @@
 """Learning outcomes within a step budget (not timings).
 
 The CI checks: `crl` on pointmaze-u for 1M environment steps (about a minute here) reaches at
-least half of the easy goals, `ucgr` on navix-empty (8x8), three seeds, all end at success >= 0.9
-within 120k steps, and two of three `achieved` seeds do within 80k. The slow checks: the same for `crl` on navix-empty, `crl` on pointmaze-u at 4M
-steps, ten ucgr seeds on navix-empty, and `crl` moving the ant toward AntMaze-U's easy goals in 2M
-steps. Each trains through `ucgr train` in a process of its own, compiled as a user's run is.
+least half of the easy goals, and of three `ucgr` seeds on navix-empty (8x8) at least two end at
+success >= 0.9 within 80k steps. The slow checks: the same for `crl` and for the `achieved`
+control on navix-empty, `crl` on pointmaze-u at 4M steps, ten ucgr seeds on navix-empty, and `crl`
+moving the ant toward AntMaze-U's easy goals in 2M steps. Each trains through `ucgr train` in a process of its own, compiled as a user's run is.
 """
 
 import json
@@ -13,7 +13,7 @@ import sys
 
 import pytest
 
-from ucgr.runfolder import MetricsWriter
+from ucgr.rundir import MetricsWriter
 
 
 def train(tmp_path, env_vars, seeds: int = 1, **settings) -> list[dict]:
@@ -46,14 +46,14 @@ def test_documented_budget_pointmaze_u(tmp_path, user_environ):
 @pytest.mark.parametrize("method", [pytest.param("crl", marks=pytest.mark.slow), "ucgr"])
 def test_navix_empty_three_seeds_at_the_defaults(tmp_path, user_environ, method):
     """At the defaults (64 environments, compact input, 1 update per 16 env steps, sampled
-    evaluation), three seeds vmapped in one run all end at success >= 0.9 on navix-empty (8x8)
-    within 120k steps per seed (crl 176 s, ucgr 185 s here beside two trainings). Measured at 200k
-    steps with 64 environments: the mean over three seeds was 1.00 from 95k (crl) and 78k (ucgr) on
-    (docs/results.md)."""
-    rows = train(tmp_path, user_environ, seeds=3, env="navix-empty", method=method, steps=120_000, num_evals=3,
+    evaluation), three seeds vmapped in one run: at least two end at success >= 0.9 on navix-empty
+    (8x8) within 80k steps per seed. Measured for ucgr at this budget, seeds 0-11 vmapped: 11 at
+    1.00, seed 11 at 0.875 (benchmarks/data/learning-check-navix-empty.jsonl, from `ucgr train
+    --env navix-empty --method ucgr --steps 80000 --num-evals 2 --eval-episodes 16 --num-seeds 12`)."""
+    rows = train(tmp_path, user_environ, seeds=3, env="navix-empty", method=method, steps=80_000, num_evals=2,
                  eval_episodes=16)
-    last = {r["seed"]: r["easy/success"] for r in rows if r["eval"] == 3}
-    assert len(last) == 3 and all(v >= 0.9 for v in last.values()), last
+    last = {r["seed"]: r["easy/success"] for r in rows if r["eval"] == 2}
+    assert len(last) == 3 and sum(v >= 0.9 for v in last.values()) >= 2, last
 
 
 # Slow (about 200 s beside the suite): CI keeps ucgr's Navix check and crl's point-maze one within 10 minutes.

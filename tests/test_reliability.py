@@ -186,9 +186,9 @@ def test_second_ctrl_c_stops_at_once(tmp_path, monkeypatch, capsys):
     """The first Ctrl-C asks for a stop at the next safe point; a second one, before it, stops the run
     where it is: no checkpoint is written and no further chunk is trained."""
     from ucgr import checkpoint as ckpt
-    from ucgr import runfolder
+    from ucgr import rundir
 
-    real_write, chunks_after = runfolder.MetricsWriter.write, []
+    real_write, chunks_after = rundir.MetricsWriter.write, []
 
     def write_then_ctrl_c_twice(self, rows):
         real_write(self, rows)
@@ -204,7 +204,7 @@ def test_second_ctrl_c_stops_at_once(tmp_path, monkeypatch, capsys):
             chunks_after.append("not stopped")
 
     real_save = ckpt.save
-    monkeypatch.setattr(runfolder.MetricsWriter, "write", write_then_ctrl_c_twice)
+    monkeypatch.setattr(rundir.MetricsWriter, "write", write_then_ctrl_c_twice)
     monkeypatch.setattr(ckpt, "save", lambda *a, **k: chunks_after.append("saved") or real_save(*a, **k))
     d = tmp_path / "run"
     t0 = time.time()

@@ -459,9 +459,9 @@ def _ctrl_c_after_first_row(monkeypatch, cell: str):
     import signal
     import time
 
-    from ucgr import runfolder
+    from ucgr import rundir
 
-    real = runfolder.MetricsWriter.write
+    real = rundir.MetricsWriter.write
 
     def write(self, rows):
         real(self, rows)
@@ -472,7 +472,7 @@ def _ctrl_c_after_first_row(monkeypatch, cell: str):
             while not stop.requested and time.time() < deadline:
                 time.sleep(0.001)
 
-    monkeypatch.setattr(runfolder.MetricsWriter, "write", write)
+    monkeypatch.setattr(rundir.MetricsWriter, "write", write)
 
 
 def test_sweep_cell_interrupted_mid_run_resumes_where_it_stopped(two_jobs, tmp_path, monkeypatch, capsys):

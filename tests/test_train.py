@@ -84,7 +84,7 @@ def test_runner_writes_run_directory(tiny_cfg, tmp_path):
 
     assert curriculum_gif(d).is_file()
     # params.msgpack reloads into a fresh learner state: the trained networks, not the fresh ones
-    from ucgr.runfolder import load_params, save_params as _save_params
+    from ucgr.checkpoint import load_params, save_params as _save_params
 
     fresh = jax.vmap(make_train(tiny_cfg.replace(method="ucgr")).fresh)(jnp.stack([jax.random.PRNGKey(5)]))
     got = load_params(d / "params.msgpack", fresh.learner)

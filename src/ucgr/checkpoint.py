@@ -1,4 +1,5 @@
-"""Checkpoints of the whole training state, written atomically; signal handling for safe stops.
+"""Checkpoints of the whole training state, written atomically, and a run's final networks
+(params.msgpack); signal handling for safe stops.
 
 A checkpoint is the full carry (parameters, optimiser states, temperature, replay buffer,
 environment states, goal-strategy state, keys, counters) as one .npz of its leaves, plus where the
@@ -230,6 +231,32 @@ def save(ckdir: Path, carry, evals: int, chunks: int, keep: int) -> Path:
     for old in all_checkpoints(ckdir)[:-keep]:
         old.unlink()
     return path
+
+
+def _params(learner_state) -> dict:
+    """What params.msgpack holds: every seed's networks and temperature."""
+    return {"critic": learner_state.critic, "actor": learner_state.actor, "log_alpha": learner_state.log_alpha}
+
+
+def save_params(path: Path, learner_state):
+    """params.msgpack: every seed's networks and temperature (Flax bytes), written beside and renamed."""
+    from flax import serialization
+
+    tmp = path.with_suffix(".tmp")
+    try:
+        tmp.write_bytes(serialization.to_bytes(jax.device_get(_params(learner_state))))
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def load_params(path: Path, learner_state):
+    """``learner_state`` (shaped like the run's, e.g. a fresh one) with params.msgpack's networks and
+    temperature in place of its own."""
+    from flax import serialization
+
+    got = serialization.from_bytes(_params(learner_state), Path(path).read_bytes())
+    return learner_state._replace(**got)
 
 
 def load_latest(ckdir: Path, like):

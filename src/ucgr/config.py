@@ -265,14 +265,6 @@ def resolved(cfg: "Config", discrete: bool) -> "Config":
     return cfg if cfg in _RESOLVED else resolve(cfg, discrete)
 
 
-def resolved_summary(cfg: "Config") -> dict:
-    """What a run's config.json records beside the settings: every task-dependent setting's value for
-    this run (``cfg`` resolved) and the update ratio."""
-    out = {name: getattr(cfg, name) for name in (*ACTION_SPACE_DEFAULTS, *FAMILY_DEFAULTS)}
-    out["env_steps_per_update"] = cfg.steps_per_round / cfg.updates_per_round
-    return out
-
-
 def ratio_text(cfg: "Config") -> str:
     """'256 updates per round of 256 envs x 16 steps: 1 update per 16 env steps' (``cfg`` resolved)."""
     return (f"{cfg.updates_per_round} updates per round of {cfg.n_envs} envs x {cfg.unroll_length} steps: "

@@ -1,7 +1,6 @@
-"""The driver's arithmetic and checks, apart from the driver (``ucgr.runner``): how an evaluation
-interval splits into chunks, whether the training state fits this machine, whether a checkpoint sits
-where its name says, the training rate, and the record of when each evaluation goal was first found.
-Nothing here touches a file or compiles anything."""
+"""The driver's arithmetic, checks and chunk loop, apart from the driver (``ucgr.runner``): how an
+evaluation interval splits into chunks and runs through them, whether the training state fits this
+machine, whether a checkpoint sits where its name says and the training rate. Nothing here touches a file: what a stop or a fault leaves is the run folder's."""
 
 from __future__ import annotations
 
@@ -12,7 +11,7 @@ from dataclasses import dataclass
 import jax
 import numpy as np
 
-from ucgr.errors import ConfigError
+from ucgr.errors import ConfigError, NonFiniteError, StopRequested
 
 
 def seed_keys(seeds):
@@ -83,9 +82,26 @@ class Clock:
         return self.trained_steps / self.train_time if self.trained_steps else float("nan")
 
 
-def first_found(found_slices: dict, carry, seeds) -> dict:
-    """Per evaluation set and seed, the env step at which each of its goals was first achieved in
-    training (None: never), from the carry's record."""
-    found = np.asarray(jax.device_get(carry.first_found))
-    return {name: {str(s): [int(v) if v >= 0 else None for v in found[i, sl]] for i, s in enumerate(seeds)}
-            for name, sl in found_slices.items()}
+def interval(pieces, carry, evaluation: int, first_round: int, bounds, q_first: int, steps_per_round: int,
+             clock, bar, stop):
+    """The chunks of evaluation interval ``evaluation`` (its rounds from ``first_round``) from chunk
+    ``q_first``, progress after each. A chunk that leaves a non-finite value raises NonFiniteError;
+    a signal, StopRequested with the carry after the chunk (a second one: KeyboardInterrupt)."""
+    for q in range(q_first, len(bounds) - 1):
+        t0 = time.perf_counter()
+        n_rounds = bounds[q + 1] - bounds[q]
+        carry = jax.block_until_ready(pieces.chunk(carry, first_round + bounds[q], n_rounds, True))
+        clock.chunk(time.perf_counter() - t0, n_rounds * steps_per_round)
+        bad = [k for k, ok in jax.device_get(pieces.finite(carry)).items() if not np.all(ok)]
+        if bad:
+            bar.close()
+            raise NonFiniteError(f"non-finite {', '.join(bad)} during evaluation interval {evaluation + 1} "
+                                 f"(by env step {int(np.asarray(carry.env_steps)[0]):,})")
+        bar.update(n_rounds * steps_per_round)
+        if stop.at_once:   # a second signal whose KeyboardInterrupt was lost (raised in a callback)
+            bar.close()
+            raise KeyboardInterrupt
+        if stop.requested:
+            bar.close()
+            raise StopRequested(carry, evaluation, q + 1)
+    return carry

@@ -42,9 +42,19 @@ class Interrupted(Fault):
     prefix = ""
 
 
+class StopRequested(Interrupted):
+    """A signal asked the run to stop after chunk ``chunk`` of evaluation interval ``evaluation``:
+    raised by the chunk loop with the ``carry`` there; the run folder writes its checkpoint and
+    reports an ``Interrupted`` that says how to resume."""
+
+    def __init__(self, carry, evaluation: int, chunk: int):
+        super().__init__("interrupted")
+        self.carry, self.evaluation, self.chunk = carry, evaluation, chunk
+
+
 def closest(name: str, options) -> str:
     match = difflib.get_close_matches(name, list(options), n=1, cutoff=0.5)
     return f" (did you mean '{match[0]}'?)" if match else ""
 
 
-__all__ = ["ConfigError", "Fault", "SweepFailed", "NonFiniteError", "DiskFull", "Interrupted", "closest"]
+__all__ = ["ConfigError", "Fault", "SweepFailed", "NonFiniteError", "DiskFull", "Interrupted", "StopRequested", "closest"]

@@ -1,9 +1,11 @@
-"""The paper's three metrics over parallel evaluation episodes (DESIGN.md, "Metrics")."""
+"""The paper's three metrics over parallel evaluation episodes (DESIGN.md, "Metrics"), and the record
+of when each evaluation goal was first achieved in training."""
 
 from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 
 def episode_metrics(success, distance):
@@ -74,3 +76,11 @@ def rank_correlation(x, y, mask=None):
     rx, ry = (ranks(x) - (n - 1) / 2) * m, (ranks(y) - (n - 1) / 2) * m
     den = jnp.sqrt(jnp.sum(rx ** 2) * jnp.sum(ry ** 2))
     return jnp.where(den > 0, jnp.sum(rx * ry) / jnp.where(den > 0, den, 1.0), jnp.nan)
+
+
+def first_found(found_slices: dict, carry, seeds) -> dict:
+    """Per evaluation set and seed, the env step at which each of its goals was first achieved in
+    training (None: never), from the carry's record."""
+    found = np.asarray(jax.device_get(carry.first_found))
+    return {name: {str(s): [int(v) if v >= 0 else None for v in found[i, sl]] for i, s in enumerate(seeds)}
+            for name, sl in found_slices.items()}

@@ -306,6 +306,8 @@ class Trainer:
         sets, one_set = self.eval_sets, len(self.eval_sets) == 1
         goals = jnp.concatenate([
             jnp.asarray(task.eval_goals[s], jnp.float32)[np.arange(n) % len(task.eval_goals[s])] for s in sets])
+        # The curriculum's picture first: it reads the carry as training left it, as the rollouts do.
+        curriculum, picture = diagnostics.curriculum(self, c, k_pic)
         policies = {suffix: self._eval_policy(c, kind) for suffix, kind in self.eval_policies.items()}
         metrics = {}
         for suffix, policy in policies.items():
@@ -317,13 +319,12 @@ class Trainer:
                 if task.full_distance is not None:
                     metrics[f"{s}/full_distance{suffix}"] = jnp.mean(full[:, sl])
         if one_set:
-            metrics.update({"hard/" + k[len("easy/"):]: v for k, v in list(metrics.items())})
+            metrics |= {"hard/" + k[len("easy/"):]: v for k, v in list(metrics.items())}
         nu = jnp.maximum(c.stats["n"], 1.0)
         for k, v in c.stats.items():
             if k != "n":
                 metrics[f"train/{k}"] = v / nu
-        cm, picture = diagnostics.curriculum(self, c, k_pic)
-        metrics.update(cm)
+        metrics |= curriculum
         if one_set:
             for k in ("eval_goal_found", "eval_goals_ever"):
                 metrics[f"curriculum/{k}_hard"] = metrics[f"curriculum/{k}_easy"]

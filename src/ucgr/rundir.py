@@ -11,11 +11,13 @@ versions of ucgr: ``with_defaults``, ``saved_config``); a run writes them throug
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
 from pathlib import Path
 
 from ucgr import tasks as _tasks
-from ucgr.config import EVAL_SETS, Config, from_dict, resolve
+from ucgr.config import ACTION_SPACE_DEFAULTS, EVAL_SETS, FAMILY_DEFAULTS, Config, from_dict, resolve
 from ucgr.errors import ConfigError
 
 CONFIG = "config.json"
@@ -31,11 +33,24 @@ MEASUREMENT = frozenset({"seed", "run_dir", "num_evals", "eval_episodes", "check
 # ------------------------------------------------------------------------------------------------
 # config.json
 
-def write_config(run_dir, cfg: Config, seeds, resolved: dict) -> Path:
-    """``config.json``: the settings, the seeds and the ``resolved`` block (``config.resolved_summary``)."""
-    p = Path(run_dir) / CONFIG
-    p.write_text(json.dumps({**cfg.to_dict(), "seeds": list(seeds), "resolved": resolved}, indent=2) + "\n")
-    return p
+def resolved_summary(cfg: Config) -> dict:
+    """What a run's config.json records beside the settings: every task-dependent setting's value for
+    this run (``cfg`` resolved) and the update ratio."""
+    out = {name: getattr(cfg, name) for name in (*ACTION_SPACE_DEFAULTS, *FAMILY_DEFAULTS)}
+    out["env_steps_per_update"] = cfg.steps_per_round / cfg.updates_per_round
+    return out
+
+
+def save_config(run_dir, cfg: Config, seeds, resolved_cfg: Config, resume: bool = False) -> tuple[dict, dict | None]:
+    """``config.json``: the settings, the seeds and the ``resolved`` block (``resolved_summary``
+    of ``resolved_cfg``), written for a new run, or on a resume where a setting changed (it then says
+    what the run goes on with). Returns (resolved block, changed settings: None for a new run)."""
+    resolved = resolved_summary(resolved_cfg)
+    changed = changed_settings(run_dir, cfg) if resume else None
+    if not resume or changed:
+        (Path(run_dir) / CONFIG).write_text(json.dumps({**cfg.to_dict(), "seeds": list(seeds), "resolved": resolved},
+                                                       indent=2) + "\n")
+    return resolved, changed
 
 
 def read_config(run_dir) -> dict | None:
@@ -169,6 +184,81 @@ def read_metrics(run_dir) -> list[dict]:
     return rows
 
 
-__all__ = ["CONFIG", "METRICS_JSONL", "METRICS_CSV", "SUMMARY", "MEASUREMENT", "write_config", "read_config", "read_run",
+def _fmt(v) -> str:
+    return f"{v:.6g}" if isinstance(v, float) else str(v)
+
+
+class MetricsWriter:
+    """Appends rows to metrics.csv and metrics.jsonl; each row is written whole and synced."""
+
+    def __init__(self, run_dir: Path):
+        run_dir = Path(run_dir)
+        self.run_dir = run_dir
+        self.csv_path = run_dir / METRICS_CSV
+        self.jsonl_path = run_dir / METRICS_JSONL
+        self.columns = None
+
+    def read(self) -> list[dict]:
+        return read_metrics(self.run_dir)
+
+    def truncate(self, evals: int) -> list[dict]:
+        """Keep only rows of evaluations <= evals (those after a checkpoint are redone on resume)."""
+        rows = [r for r in self.read() if r["eval"] <= evals]
+        self.columns = list(rows[0].keys()) if rows else None
+        # Written beside and renamed over: a failed write (a full disk) leaves the old files as they were.
+        tmps = [(path, path.with_name(path.name + ".tmp")) for path in (self.csv_path, self.jsonl_path)]
+        try:
+            if rows:
+                for (_, tmp), (_, text) in zip(tmps, self._texts(rows, header=True)):
+                    with open(tmp, "w") as f:
+                        f.write(text)
+                        f.flush()
+                        os.fsync(f.fileno())
+            for path, tmp in tmps:
+                if rows:
+                    os.replace(tmp, path)
+                else:
+                    path.unlink(missing_ok=True)
+        finally:
+            for _, tmp in tmps:
+                tmp.unlink(missing_ok=True)
+        return rows
+
+    def texts(self, rows: list[dict]) -> list[tuple[Path, str]]:
+        """(file, text to append) for each of the two files."""
+        if self.columns is None:
+            self.columns = list(rows[0].keys())
+        return self._texts(rows, header=not self.csv_path.exists())
+
+    def _texts(self, rows, header: bool):
+        csv_text = (",".join(self.columns) + "\n" if header else "") + "".join(
+            ",".join(_fmt(r[c]) for c in self.columns) + "\n" for r in rows)
+        json_text = "".join(json.dumps(r) + "\n" for r in rows)
+        return [(self.csv_path, csv_text), (self.jsonl_path, json_text)]
+
+    def write(self, rows: list[dict]):
+        """Append ``rows`` to both files, or (an OSError, e.g. a full disk) to neither: each file is
+        cut back to what it held before, so only whole rows remain, and the error is raised."""
+        texts = self.texts(rows)
+        before = []
+        try:
+            for path, text in texts:
+                before.append((path, path.stat().st_size if path.exists() else None))
+                with open(path, "a") as f:
+                    f.write(text)
+                    f.flush()
+                    os.fsync(f.fileno())
+        except OSError:
+            for path, size in before:
+                with contextlib.suppress(OSError):
+                    if size is None:
+                        path.unlink(missing_ok=True)
+                    else:
+                        os.truncate(path, size)
+            raise
+
+
+
+__all__ = ["CONFIG", "METRICS_JSONL", "METRICS_CSV", "SUMMARY", "MEASUREMENT", "save_config", "read_config", "read_run",
            "PREDATED_DISCRETE", "RETIRED", "with_defaults", "saved_config", "changed_settings", "same_run",
-           "compared_sets", "read_metrics"]
+           "compared_sets", "read_metrics", "MetricsWriter"]

@@ -23,7 +23,7 @@ import numpy as np
 
 from ucgr import drive
 from ucgr.config import Config, ratio_text, validated
-from ucgr.errors import Interrupted, NonFiniteError
+from ucgr.errors import Interrupted
 from ucgr.runfolder import RunFolder
 
 
@@ -65,7 +65,9 @@ def run(cfg: Config, seeds: Sequence[int] | None = None, progress: bool = True,
 def _run(cfg, seeds, progress, run_dir, resume, stop) -> RunResult:
     from tqdm.auto import tqdm
 
+    from ucgr import checkpoint as ckpt
     from ucgr import loggers, parallel
+    from ucgr.evaluate import first_found
     from ucgr.loop import make_train
 
     cfg = validated(cfg)
@@ -80,87 +82,60 @@ def _run(cfg, seeds, progress, run_dir, resume, stop) -> RunResult:
     drive.check_memory(cfg, like, len(seeds))
     bounds = drive.chunk_bounds(trainer.rounds_per_eval)
     # The buffer holds at most the run's own transitions: a short run's checkpoints stay small.
-    begun = folder.start(cfg, seeds, trainer.cfg, like, cfg.prefill_rounds + trainer.total_rounds, resume)
-    result = RunResult(run_dir=folder.path, rows=begun.rows)
-    e0, q0 = begun.evaluation, begun.chunk
-    done_rounds = cfg.prefill_rounds + e0 * trainer.rounds_per_eval + bounds[q0]
-    if resume:
-        carry = place(begun.carry)
-        drive.check_position(carry, begun.checkpoint.name, done_rounds, cfg.steps_per_round)
-    t_start = time.perf_counter()
-    # steps done before this start count as initial, not as progress: the rate stays true on a resume
-    bar = tqdm(total=trainer.total_steps * len(seeds), unit="step", unit_scale=True, dynamic_ncols=True,
-               disable=not progress, desc=f"{cfg.env} {cfg.method}",
-               initial=done_rounds * cfg.steps_per_round * len(seeds))
-    if not resume:
-        carry = pieces.chunk(place(pieces.fresh(keys)), 0, cfg.prefill_rounds, False)
-        carry = jax.block_until_ready(pieces.after_prefill(carry))
-    if stop.requested:   # before the first chunk: nothing trained since the start or the checkpoint
+    need_one = ckpt.size_bound(like, (cfg.prefill_rounds + trainer.total_rounds) * cfg.unroll_length)
+    with folder:   # a stop or a fault leaves through the folder, which says what it kept
+        begun = folder.start(cfg, seeds, trainer.cfg, like, need_one, resume)
+        result = RunResult(run_dir=folder.path, rows=begun.rows)
+        e0, q0 = begun.evaluation, begun.chunk
+        done_rounds = cfg.prefill_rounds + e0 * trainer.rounds_per_eval + bounds[q0]
+        if resume:
+            carry = place(begun.carry)
+            drive.check_position(carry, begun.checkpoint.name, done_rounds, cfg.steps_per_round)
+        t_start = time.perf_counter()
+        # steps done before this start count as initial, not as progress: the rate stays true on a resume
+        bar = tqdm(total=trainer.total_steps * len(seeds), unit="step", unit_scale=True, dynamic_ncols=True,
+                   disable=not progress, desc=f"{cfg.env} {cfg.method}",
+                   initial=done_rounds * cfg.steps_per_round * len(seeds))
+        if not resume:
+            carry = pieces.chunk(place(pieces.fresh(keys)), 0, cfg.prefill_rounds, False)
+            carry = jax.block_until_ready(pieces.after_prefill(carry))
+        if stop.requested:   # before the first chunk: nothing trained since the start or the checkpoint
+            bar.close()
+            raise Interrupted(f"interrupted before training resumed; {begun.checkpoint.name} is unchanged. Resume "
+                              f"with: ucgr train --resume {folder.path}" if resume else
+                              "interrupted before training started: nothing to save; run the same command again")
+        bar.write(f"{cfg.env} {cfg.method}: {ratio_text(trainer.cfg)}")
+        bar.write(folder.disk_line)
+        if resume:
+            bar.write(f"resumed from {begun.checkpoint.name}: evaluation {e0}, chunk {q0}")
+        clock = drive.Clock(t_start)
+        live = loggers.make(cfg.log, folder.path, seeds)
+        for e in range(e0, cfg.num_evals):
+            carry = drive.interval(pieces, carry, e, e * trainer.rounds_per_eval, bounds, q0 if e == e0 else 0,
+                                   cfg.steps_per_round * len(seeds), clock, bar, stop)
+            result.compile_time = clock.first_update
+            carry, metrics, picture = pieces.evaluate(carry)
+            metrics, picture = jax.device_get(metrics), jax.device_get(picture)
+            steps, last = int(metrics["env_steps"][0]), e + 1 == cfg.num_evals
+            result.wall_time = time.perf_counter() - t_start
+            rows = [{"seed": s, "eval": e + 1, "env_steps": steps, "wall_time": round(result.wall_time, 3),
+                     "steps_per_sec": round(clock.sps, 1), **{k: float(v[i]) for k, v in metrics.items()
+                                                              if k != "env_steps"}} for i, s in enumerate(seeds)]
+            result.rows.extend(rows)
+            final = None if not last else {
+                "wall_time": result.wall_time, "time_to_first_update": result.compile_time, "env_steps": steps,
+                "steps_per_sec": clock.sps, "seeds": seeds, "env_steps_per_update": begun.resolved["env_steps_per_update"],
+                "final": {k: v for k, v in rows[-1].items() if "/" in k},
+                "eval_goal_first_found": first_found(trainer.found_slices, carry, seeds)}
+            keep = (e + 1) % cfg.checkpoint_every == 0 or last
+            frame = folder.evaluated(rows, e + 1, trainer, jax.tree.map(lambda x: x[0], picture),
+                                     carry if keep else None, final)
+            live.rows(rows)
+            if frame is not None:
+                live.image("curriculum", frame, steps)
+            bar.set_postfix({"sps": f"{clock.sps:,.0f}", "easy": f"{np.mean(metrics['easy/success']):.2f}",
+                             "hard": f"{np.mean(metrics['hard/success']):.2f}"}, refresh=True)
         bar.close()
-        raise Interrupted(f"interrupted before training resumed; {begun.checkpoint.name} is unchanged. Resume "
-                          f"with: ucgr train --resume {folder.path}" if resume else
-                          "interrupted before training started: nothing to save; run the same command again")
-    bar.write(f"{cfg.env} {cfg.method}: {ratio_text(trainer.cfg)}")
-    bar.write(begun.disk_line)
-    if resume:
-        bar.write(f"resumed from {begun.checkpoint.name}: evaluation {e0}, chunk {q0}")
-    clock = drive.Clock(t_start)
-    live = loggers.make(cfg.log, folder.path, seeds)
-    for e in range(e0, cfg.num_evals):
-        carry = _interval(carry, e, q0 if e == e0 else 0, bounds, trainer, pieces, folder, bar, stop, clock, seeds)
-        result.compile_time = clock.first_update
-        carry, metrics, picture = pieces.evaluate(carry)
-        metrics, picture = jax.device_get(metrics), jax.device_get(picture)
-        steps = int(metrics["env_steps"][0])
-        rows = [{"seed": s, "eval": e + 1, "env_steps": steps, "wall_time": round(time.perf_counter() - t_start, 3),
-                 "steps_per_sec": round(clock.sps, 1), **{k: float(v[i]) for k, v in metrics.items()
-                                                          if k != "env_steps"}} for i, s in enumerate(seeds)]
-        result.rows.extend(rows)
-        keep = (e + 1) % cfg.checkpoint_every == 0 or e + 1 == cfg.num_evals
-        frame = folder.evaluated(rows, e + 1, trainer, jax.tree.map(lambda x: x[0], picture),
-                                 carry if keep else None, cfg.keep_checkpoints)
-        live.rows(rows)
-        if frame is not None:
-            live.image("curriculum", frame, steps)
-        bar.set_postfix({"sps": f"{clock.sps:,.0f}", "easy": f"{np.mean(metrics['easy/success']):.2f}",
-                         "hard": f"{np.mean(metrics['hard/success']):.2f}"}, refresh=True)
-    bar.close()
-    live.close()
-    result.wall_time = time.perf_counter() - t_start
+        live.close()
     result.env_steps = int(np.asarray(carry.env_steps)[0])
-    folder.finish(carry.learner, {
-        "wall_time": result.wall_time, "time_to_first_update": result.compile_time, "env_steps": result.env_steps,
-        "steps_per_sec": clock.sps, "seeds": seeds, "env_steps_per_update": begun.resolved["env_steps_per_update"],
-        "final": {k: v for k, v in result.rows[-1].items() if "/" in k},
-        "eval_goal_first_found": drive.first_found(trainer.found_slices, carry, seeds)})
     return result
-
-
-def _interval(carry, e, q_first, bounds, trainer, pieces, folder, bar, stop, clock, seeds):
-    """The chunks of evaluation interval ``e`` from chunk ``q_first``: progress after each, a stop on
-    a non-finite value (NonFiniteError) or a signal (a checkpoint, then Interrupted)."""
-    cfg = trainer.cfg
-    for q in range(q_first, len(bounds) - 1):
-        t0 = time.perf_counter()
-        n_rounds = bounds[q + 1] - bounds[q]
-        steps = n_rounds * cfg.steps_per_round * len(seeds)
-        carry = jax.block_until_ready(pieces.chunk(carry, e * trainer.rounds_per_eval + bounds[q], n_rounds, True))
-        clock.chunk(time.perf_counter() - t0, steps)
-        bad = [k for k, ok in jax.device_get(pieces.finite(carry)).items() if not np.all(ok)]
-        if bad:
-            step = int(np.asarray(carry.env_steps)[0])
-            last = folder.latest_checkpoint()
-            kept = f"last good checkpoint kept: {last}" if last else "no checkpoint was written yet"
-            bar.close()
-            raise NonFiniteError(f"non-finite {', '.join(bad)} during evaluation interval {e + 1} "
-                                 f"(by env step {step:,}); {kept}")
-        bar.update(steps)
-        if stop.at_once:   # a second signal whose KeyboardInterrupt was lost (raised in a callback)
-            bar.close()
-            raise KeyboardInterrupt
-        if stop.requested:
-            bar.close()
-            path = folder.checkpoint(carry, e, q + 1, cfg.keep_checkpoints, "the checkpoint at the stop")
-            raise Interrupted(f"interrupted; checkpoint {path.name} written. Resume with: "
-                              f"ucgr train --resume {folder.path}")
-    return carry
