@@ -1,10 +1,9 @@
 """Learning outcomes within a step budget (not timings).
 
-The CI checks: `crl` on pointmaze-u for 1M environment steps (about a minute here) reaches at
-least half of the easy goals, and of three `ucgr` seeds on navix-empty (8x8) at least two end at
-success >= 0.9 within 80k steps. The slow checks: the same for `crl` and for the `achieved`
-control on navix-empty, `crl` on pointmaze-u at 4M steps, ten ucgr seeds on navix-empty, and `crl`
-moving the ant toward AntMaze-U's easy goals in 2M steps. Each trains through `ucgr train` in a process of its own, compiled as a user's run is.
+The CI check: of three `ucgr` seeds on navix-empty (8x8) at least two end at success >= 0.9
+within 60k steps. The slow checks: the same for `crl`, the `achieved` control on navix-empty,
+`crl` on pointmaze-u reaching half its easy goals in 1M steps and 0.8 in 4M, ten ucgr seeds on
+navix-empty, and `crl` moving the ant toward AntMaze-U's easy goals in 2M steps. Each trains through `ucgr train` in a process of its own, compiled as a user's run is.
 """
 
 import json
@@ -28,7 +27,9 @@ def train(tmp_path, env_vars, seeds: int = 1, **settings) -> list[dict]:
     return MetricsWriter(run_dir).read()
 
 
-def test_crl_learns_pointmaze_u_in_ci_budget(tmp_path, user_environ):
+# Slow (about 140 s beside the suite): at half the steps seed 0 falls short (benchmarks/data/learning-checks.md).
+@pytest.mark.slow
+def test_crl_learns_pointmaze_u_in_1m_steps(tmp_path, user_environ):
     """`crl` on pointmaze-u, one seed, 1M env steps at the defaults: half the easy goals or more at
     the last of 4 evaluations (the cpu suite's panel ends at 0.67 after 2M, 3 seeds)."""
     rows = train(tmp_path, user_environ, env="pointmaze-u", method="crl", steps=1_000_000, num_evals=4, seed=0)
@@ -42,15 +43,15 @@ def test_documented_budget_pointmaze_u(tmp_path, user_environ):
     assert rows[-1]["easy/success"] >= 0.8, rows[-1]
 
 
-# crl's is slow (CI has crl's point-maze check and ucgr's Navix one); the suite stays within 10 minutes.
+# crl's is slow: CI keeps ucgr's, the one learning check that fits its 10 minutes.
 @pytest.mark.parametrize("method", [pytest.param("crl", marks=pytest.mark.slow), "ucgr"])
 def test_navix_empty_three_seeds_at_the_defaults(tmp_path, user_environ, method):
     """At the defaults (64 environments, compact input, 1 update per 16 env steps, sampled
     evaluation), three seeds vmapped in one run: at least two end at success >= 0.9 on navix-empty
-    (8x8) within 80k steps per seed. Measured for ucgr at this budget, seeds 0-11 vmapped: 11 at
-    1.00, seed 11 at 0.875 (benchmarks/data/learning-check-navix-empty.jsonl, from `ucgr train
-    --env navix-empty --method ucgr --steps 80000 --num-evals 2 --eval-episodes 16 --num-seeds 12`)."""
-    rows = train(tmp_path, user_environ, seeds=3, env="navix-empty", method=method, steps=80_000, num_evals=2,
+    (8x8) within 60k steps per seed. Measured for ucgr at this budget, seeds 0-11 vmapped: 11 at 0.9
+    or more, seed 11 at 0.69; at 40k only 10, seeds 1 and 2 among the others
+    (benchmarks/data/learning-checks.md)."""
+    rows = train(tmp_path, user_environ, seeds=3, env="navix-empty", method=method, steps=60_000, num_evals=2,
                  eval_episodes=16)
     last = {r["seed"]: r["easy/success"] for r in rows if r["eval"] == 2}
     assert len(last) == 3 and sum(v >= 0.9 for v in last.values()) >= 2, last

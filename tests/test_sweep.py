@@ -289,8 +289,8 @@ def test_plot_command(tmp_path, capsys):
 
 # ---------------------------------------------------------------------------------------------
 # suites at the smoke scale: CI runs a part of each (every method, both goal spaces of one maze,
-# two Navix tasks); the whole suites are `slow` (-m suite selects these checks alone)
-SMOKE_PARTS = {"pointmaze": ["pointmaze-u"], "navix": ["navix-keycorridor-s3r2"]}   # S3R2: keys, doors, a ball
+# one Navix task); the whole suites are `slow` (-m suite selects these checks alone)
+SMOKE_PARTS = {"pointmaze": ["pointmaze-u"], "navix": ["navix-empty"]}   # the cheapest to compile of each
 
 
 def _smoke_suite(tmp_path, suite, envs, capsys):
