@@ -1,6 +1,6 @@
 """One run's folder, opened once: it owns every file the run writes and what a stop or a fault leaves.
 
-``RunFolder(path, resume)`` checks the folder is writable and, for a new run, that it holds no
+``RunFolder(path, resume, keep)`` checks the folder is writable and, for a new run, that it holds no
 earlier run. Held open for the run (``with folder:``), the driver only says what happened
 (``start``, ``evaluated``); a run that stops leaves through it: a signal's checkpoint is written
 there, a non-finite value's message names the last good checkpoint, and a write that fails for lack
@@ -74,15 +74,15 @@ class RunFolder:
     """The folder of one run: config.json, metrics rows, checkpoints/, resumes.jsonl, curriculum
     frames, params.msgpack and summary.json; held open (``with folder:``) for the run."""
 
-    def __init__(self, path, resume: bool = False):
+    def __init__(self, path, resume: bool = False, keep: int = 1):
         """Refused here, before anything is built: a folder that cannot be written, and a new run's
-        folder that holds an earlier run."""
+        folder that holds an earlier run. ``keep``: checkpoints kept."""
         self.path = writable_dir(path, "run directory")
         self.ckdir = self.path / "checkpoints"
         self.writer = MetricsWriter(self.path)
         self.writing: Write | None = None   # set by each write before it starts, cleared after it
         self.cut_to: int | None = None      # on a resume: the evaluation the metrics files go back to
-        self._keep = 1                      # checkpoints kept (``start``)
+        self.keep, self.resume = keep, resume
         if not resume and (self.writer.jsonl_path.exists() or ckpt.latest(self.ckdir)):
             # A new run here would mix its rows with the earlier run's, and --resume could pick up the
             # earlier run's checkpoint.
@@ -100,7 +100,7 @@ class RunFolder:
         if isinstance(e, StopRequested):
             self.writing = Write("the checkpoint at the stop", self.ckdir)
             try:
-                path = ckpt.save(self.ckdir, e.carry, e.evaluation, e.chunk, self._keep)
+                path = ckpt.save(self.ckdir, e.carry, e.evaluation, e.chunk, self.keep)
             except OSError as err:
                 self._no_space(err)
                 raise
@@ -134,14 +134,13 @@ class RunFolder:
         return DiskFull(f"disk full: writing {what} {needs} in {folder}{has}; {kept}")
 
     # ------------------------------------------------------------------ the files
-    def start(self, cfg, seeds, resolved_cfg, like, need_one: int, resume: bool) -> Start:
-        """Before compiling: the checkpoints' disk checked (``cfg.keep_checkpoints`` kept plus the one
-        being written, ``need_one`` bytes each at most; ``disk_line`` says so), config.json written (a
-        new run, or a resume whose settings changed: it then says what the run goes on with,
-        resumes.jsonl what changed), and on a resume the last checkpoint loaded (``like``: the carry's
-        shapes) and the metrics rows cut back to it."""
-        free, keep = shutil.disk_usage(self.path).free, cfg.keep_checkpoints
-        self._keep = keep
+    def start(self, cfg, seeds, resolved_cfg, like, need_one: int) -> Start:
+        """Before compiling: the checkpoints' disk checked (``keep`` kept plus the one being written,
+        ``need_one`` bytes each at most; ``disk_line`` says so), config.json written (a new run, or a
+        resume whose settings changed: it then says what the run goes on with, resumes.jsonl what
+        changed), and on a resume the last checkpoint loaded (``like``: the carry's shapes) and the
+        metrics rows cut back to it."""
+        free, keep, resume = shutil.disk_usage(self.path).free, self.keep, self.resume
         need = need_one * (keep + 1)
         self.disk_line = (f"checkpoints: up to {gib(need_one)} each, {keep} kept ({gib(need)} with the one "
                           f"being written); {gib(free)} free in {self.path}")
@@ -188,7 +187,7 @@ class RunFolder:
             (self.path / "summary.json").write_text(json.dumps(final, indent=2) + "\n")
         if carry is not None:
             self.writing = Write(f"checkpoint {ckpt._name(evaluation, 0)}", self.ckdir)
-            ckpt.save(self.ckdir, carry, evaluation, 0, self._keep)
+            ckpt.save(self.ckdir, carry, evaluation, 0, self.keep)
         frame = None
         if trainer.task.layout is not None:
             from ucgr.frames import curriculum_frame

@@ -72,7 +72,7 @@ def _run(cfg, seeds, progress, run_dir, resume, stop) -> RunResult:
 
     cfg = validated(cfg)
     seeds = list(seeds) if seeds is not None else [cfg.seed]
-    folder = RunFolder(run_dir or cfg.run_dir or default_run_dir(cfg), resume)
+    folder = RunFolder(run_dir or cfg.run_dir or default_run_dir(cfg), resume, cfg.keep_checkpoints)
     loggers.check(cfg.log)
     constrain, place = parallel.placement(cfg)
     trainer = make_train(cfg, constrain)
@@ -84,7 +84,7 @@ def _run(cfg, seeds, progress, run_dir, resume, stop) -> RunResult:
     # The buffer holds at most the run's own transitions: a short run's checkpoints stay small.
     need_one = ckpt.size_bound(like, (cfg.prefill_rounds + trainer.total_rounds) * cfg.unroll_length)
     with folder:   # a stop or a fault leaves through the folder, which says what it kept
-        begun = folder.start(cfg, seeds, trainer.cfg, like, need_one, resume)
+        begun = folder.start(cfg, seeds, trainer.cfg, like, need_one)
         result = RunResult(run_dir=folder.path, rows=begun.rows)
         e0, q0 = begun.evaluation, begun.chunk
         done_rounds = cfg.prefill_rounds + e0 * trainer.rounds_per_eval + bounds[q0]
