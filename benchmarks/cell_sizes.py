@@ -12,8 +12,10 @@ from __future__ import annotations
 
 import argparse
 
-from ucgr import sizing, suites
-from ucgr import sweep as sw
+from ucgr.sweep import sizing
+
+from ucgr.sweep import suites
+from ucgr.sweep import plan as sw
 
 
 def main(argv=None):

@@ -19,8 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ucgr import rundir
-from ucgr.openrun import open_run
+from ucgr.runs import files as rundir
+from ucgr.runs.load import open_run
 
 
 def mix(run_dir: Path) -> list[dict]:

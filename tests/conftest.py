@@ -5,11 +5,11 @@ USER_ENVIRON = dict(os.environ)
 # Tests run on the CPU, in float32, deterministically; keep XLA from grabbing every core's threads twice.
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 # Most tests check mechanics (shapes, resume, vmapped = sequential), where compiling is the whole
-# cost: they compile quickly (XLA's optimisations and its newer CPU emitters off, ucgr.cache), and
+# cost: they compile quickly (XLA's optimisations and its newer CPU emitters off, ucgr.training.cache), and
 # so do the `ucgr` subprocesses they start (the variables are inherited). Set before JAX is
 # imported: it reads the first when imported, XLA the flags when its CPU backend starts.
 os.environ.setdefault("JAX_DISABLE_MOST_OPTIMIZATIONS", "1")
-# One fresh compilation cache per test session (ucgr.cache): tests that compile the same tiny
+# One fresh compilation cache per test session (ucgr.training.cache): tests that compile the same tiny
 # program again, in this process or in a `ucgr train` subprocess, load it instead. Fresh each
 # session, so a run still starts from nothing.
 if "UCGR_CACHE_DIR" not in os.environ and "JAX_COMPILATION_CACHE_DIR" not in os.environ:
@@ -17,7 +17,7 @@ if "UCGR_CACHE_DIR" not in os.environ and "JAX_COMPILATION_CACHE_DIR" not in os.
 
     os.environ["UCGR_CACHE_DIR"] = tempfile.mkdtemp(prefix="ucgr-test-xla-")
 
-from ucgr.cache import enable_compilation_cache, fast_compile_vars  # noqa: E402
+from ucgr.training.cache import enable_compilation_cache, fast_compile_vars  # noqa: E402
 
 os.environ.update(fast_compile_vars())
 enable_compilation_cache()

@@ -145,7 +145,7 @@ def test_reset_is_at_the_start_cell(reset_states):
 
 
 def test_brax_html_page_of_states(u_tasks, reset_states, tmp_path):
-    from ucgr.render import write_html
+    from ucgr.report.render import write_html
 
     x = reset_states.pipeline_state.x
     pos = np.stack([np.asarray(x.pos[e]) for e in range(3)])   # three "frames": three start states
@@ -169,12 +169,12 @@ def _frames_in_page(page: str) -> int:
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory):
     """One tiny antmaze-u substate crl run, trained and rendered (slow: compiles the ant 4 times)."""
-    from ucgr.runner import run
+    from ucgr.training.driver import run
 
     out = tmp_path_factory.mktemp("antrun")
     cfg = Config(env="antmaze-u", goal="substate", run_dir=str(out), **TINY)
     result = run(cfg, progress=False)
-    from ucgr.render import render
+    from ucgr.report.render import render
 
     rendered = render(out, episodes=1, steps=6, every=1, echo=lambda *a: None)
     return result, rendered
@@ -213,7 +213,7 @@ SLOW_CASES = [(m, g, "crl") for m in MAZES for g in ("substate", "full")] + [("u
 @pytest.mark.slow
 @pytest.mark.parametrize("maze,goal,method", SLOW_CASES)
 def test_training_updates_for_every_maze_and_goal_space(tmp_path, maze, goal, method):
-    from ucgr.runner import run
+    from ucgr.training.driver import run
 
     cfg = Config(env=f"antmaze-{maze}", goal=goal, run_dir=str(tmp_path), **{**TINY, "method": method})
     result = run(cfg, progress=False)

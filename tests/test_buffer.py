@@ -95,7 +95,7 @@ def test_navix_buffer_stores_uint8_and_trains_as_float32():
     import dataclasses
 
     from ucgr.config import Config
-    from ucgr.loop import make_train
+    from ucgr.training.trainer import make_train
 
     cfg = Config(env="navix-empty-5x5", goal="full", method="ucgr", num_envs=8, unroll_length=4,
                  updates_per_round=2, batch_size=16, hidden=16, layers=1, repr_dim=8, prefill_steps=64,

@@ -3,7 +3,7 @@ quick-compile variables."""
 
 from pathlib import Path
 
-from ucgr.cache import cache_dir
+from ucgr.training.cache import cache_dir
 
 
 def test_cache_dir_rules(monkeypatch, tmp_path):
@@ -20,7 +20,7 @@ def test_cache_dir_rules(monkeypatch, tmp_path):
 
 
 def test_fast_compile_vars_add_the_flags_and_keep_the_users():
-    from ucgr.cache import FAST_COMPILE_XLA_FLAGS, fast_compile_vars
+    from ucgr.training.cache import FAST_COMPILE_XLA_FLAGS, fast_compile_vars
 
     env = {"XLA_FLAGS": "--xla_force_host_platform_device_count=2"}
     got = fast_compile_vars(env)
@@ -35,7 +35,7 @@ def test_fast_compile_vars_add_the_flags_and_keep_the_users():
 def test_sweep_environ_sets_then_restores(monkeypatch):
     import os
 
-    from ucgr.launch.cell import environ as _environ
+    from ucgr.sweep.launch.cell import environ as _environ
 
     monkeypatch.setenv("UCGR_TEST_A", "before")
     monkeypatch.delenv("UCGR_TEST_B", raising=False)

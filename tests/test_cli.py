@@ -10,12 +10,12 @@ from ucgr import cli
 
 @pytest.fixture
 def no_training(monkeypatch):
-    import ucgr.runner
+    import ucgr.training.driver
 
     def boom(*a, **k):
         raise AssertionError("training started on bad input")
 
-    monkeypatch.setattr(ucgr.runner, "run", boom)
+    monkeypatch.setattr(ucgr.training.driver, "run", boom)
 
 
 def _run(capsys, argv):
@@ -78,9 +78,9 @@ def test_bad_input_is_one_line_exit_2(capsys, no_training, argv, needle):
     (["sweep", "--env", "pointmaze-u", "--method", "crl", "--out", "/proc/forbidden"], "cannot write the sweep folder"),
 ], ids=["train", "sweep"])
 def test_an_unwritable_output_folder_is_one_line_exit_2_before_compiling(capsys, monkeypatch, argv, needle):
-    import ucgr.loop
+    import ucgr.training.trainer
 
-    monkeypatch.setattr(ucgr.loop, "make_train", lambda *a, **k: (_ for _ in ()).throw(AssertionError("compiled")))
+    monkeypatch.setattr(ucgr.training.trainer, "make_train", lambda *a, **k: (_ for _ in ()).throw(AssertionError("compiled")))
     code, err = _run(capsys, argv)
     assert code == 2 and len(err.strip().splitlines()) == 1 and needle in err, err
 
@@ -114,7 +114,7 @@ def test_bad_maze_file(capsys, no_training, tmp_path):
 
 
 def test_config_file_and_flags_merge(tmp_path, monkeypatch):
-    import ucgr.runner
+    import ucgr.training.driver
 
     seen = {}
 
@@ -122,7 +122,7 @@ def test_config_file_and_flags_merge(tmp_path, monkeypatch):
         rows = [{"eval": 1, "easy/success": 0.0, "hard/success": 0.0}]
         env_steps, wall_time, compile_time, run_dir = 0, 0.0, 0.0, tmp_path
 
-    monkeypatch.setattr(ucgr.runner, "run", lambda cfg, **kw: seen.setdefault("cfg", cfg) and R())
+    monkeypatch.setattr(ucgr.training.driver, "run", lambda cfg, **kw: seen.setdefault("cfg", cfg) and R())
     p = tmp_path / "c.toml"
     p.write_text('method = "mega"\nbatch_size = 128\nnum_envs = 64\n')
     cli.main(["train", "--config", str(p), "--batch-size", "64"])
@@ -131,7 +131,7 @@ def test_config_file_and_flags_merge(tmp_path, monkeypatch):
 
 
 def test_envs_lists_every_task():
-    from ucgr import tasks
+    from ucgr.envs import registry as tasks
 
     out = subprocess.run([sys.executable, "-m", "ucgr.cli", "envs"], capture_output=True, text=True, check=True).stdout
     lines = out.splitlines()

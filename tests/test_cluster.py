@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 from ucgr import cli
-from ucgr import sweep as sw
+from ucgr.sweep import plan as sw
 
 pytest.importorskip("ray")
 pytest.importorskip("submitit")
@@ -111,7 +111,7 @@ def test_ray_runs_the_grid_as_local_does_and_a_killed_worker_resumes_its_cell(lo
 
 
 def test_submitit_local_runs_the_grid_and_a_preempted_job_requeues_and_resumes(local_grid, tmp_path):
-    from ucgr import launch
+    from ucgr.sweep import launch
 
     ref, _ = local_grid
     out = tmp_path / "slurm"

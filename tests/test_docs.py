@@ -2,7 +2,7 @@
 
 from pathlib import Path
 
-from ucgr.tables import settings_markdown
+from ucgr.report.tables import settings_markdown
 
 ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text()
@@ -95,7 +95,7 @@ def test_every_figure_the_docs_show_or_name_is_in_the_repository():
 
 
 def _frontier_table():
-    from ucgr import tables
+    from ucgr.report import tables
 
     return tables
 
@@ -125,7 +125,7 @@ def test_the_readme_summary_shows_only_runs_at_todays_defaults(tmp_path):
     src = ROOT / "docs" / "figures" / "pointmaze-hardest-now"
     for name in ("ucgr", "mega"):
         shutil.copytree(src / f"pointmaze-hardest__substate__{name}", tmp_path / name)
-    from ucgr import verdicts
+    from ucgr.report import verdicts
 
     row = verdicts.summary_table([tmp_path]).splitlines()[2].split("|")
     assert row[1].strip().startswith("pointmaze-hardest, substate, easy")

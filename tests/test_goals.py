@@ -8,7 +8,7 @@ import pytest
 
 from ucgr.crl import buffer as replay
 from ucgr.goals import kde, select
-from ucgr.goals.ucgr import minlse_scores
+from ucgr.goals.minlse import minlse_scores
 
 
 def test_minlse_returns_column_of_lowest_logsumexp():
@@ -208,7 +208,7 @@ def test_whole_batch_subset_commands_the_single_argmin_to_every_env():
     strat = make(cfg, task, Learner(cfg, task))
     goals = jnp.asarray(np.random.default_rng(0).normal(size=(256, 2)), jnp.float32)
     scores = jnp.asarray(np.random.default_rng(1).normal(size=256), jnp.float32)
-    from ucgr.goals.ucgr import Pool
+    from ucgr.goals.minlse import Pool
 
     chosen = np.asarray(strat.propose(Pool(goals, scores, jnp.zeros((256, 4))), jax.random.PRNGKey(0), 64))
     assert np.all(chosen == np.asarray(goals)[int(np.argmin(scores))])
@@ -221,7 +221,7 @@ def test_whole_batch_subset_commands_the_single_argmin_to_every_env():
 
 def test_rank_correlation_matches_scipy_with_ties():
     stats = pytest.importorskip("scipy.stats")
-    from ucgr.evaluate import rank_correlation
+    from ucgr.training.evaluate import rank_correlation
 
     rng = np.random.default_rng(0)
     x = rng.normal(size=300)

@@ -10,7 +10,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from ucgr import cli, deps
+from ucgr import cli
+
+from ucgr.envs import deps
 from ucgr.errors import ConfigError
 from ucgr.envs import make
 

@@ -12,7 +12,7 @@ import sys
 
 import pytest
 
-from ucgr.rundir import MetricsWriter
+from ucgr.runs.files import MetricsWriter
 
 
 def train(tmp_path, env_vars, seeds: int = 1, **settings) -> list[dict]:

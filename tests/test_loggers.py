@@ -24,7 +24,7 @@ def _events(folder):
 
 
 def test_tensorboard_scalars_equal_the_metrics_rows_and_frames_are_images(tiny_cfg, tmp_path):
-    from ucgr.runner import run
+    from ucgr.training.driver import run
 
     res = run(tiny_cfg.replace(log="tensorboard"), seeds=[0, 1], progress=False, run_dir=tmp_path / "r")
     for seed in (0, 1):
@@ -46,7 +46,7 @@ def test_tensorboard_scalars_equal_the_metrics_rows_and_frames_are_images(tiny_c
 
 
 def test_no_log_writes_no_event_files(tiny_cfg, tmp_path):
-    from ucgr.runner import run
+    from ucgr.training.driver import run
 
     res = run(tiny_cfg, progress=False, run_dir=tmp_path / "r")
     assert not (res.run_dir / "tensorboard").exists()
@@ -81,7 +81,7 @@ def test_wandb_offline_runs_hold_the_rows_frames_and_config(tiny_cfg, tmp_path, 
     import math
 
     pytest.importorskip("wandb")
-    from ucgr.runner import run
+    from ucgr.training.driver import run
 
     monkeypatch.delenv("WANDB_MODE", raising=False)   # offline is the default
     res = run(tiny_cfg.replace(log="wandb"), seeds=[0, 1], progress=False, run_dir=tmp_path / "myrun")

@@ -10,8 +10,8 @@ codes are one-hot and whose goal codes are the columns of f*.
 import jax.numpy as jnp
 import numpy as np
 
-from ucgr.evaluate import rank_correlation
-from ucgr.goals.ucgr import minlse_scores
+from ucgr.training.evaluate import rank_correlation
+from ucgr.goals.minlse import minlse_scores
 
 N, GAMMA, T, K = 10, 0.9, 30, 256
 

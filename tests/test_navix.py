@@ -13,7 +13,10 @@ pytest.importorskip("navix")
 from ucgr import envs  # noqa: E402
 from ucgr.config import Config  # noqa: E402
 from ucgr.errors import ConfigError
-from ucgr.envs import navix as nt  # noqa: E402
+from ucgr.envs.navix.build import _build, replay, solution  # noqa: E402
+from ucgr.envs.navix.features import onehot_features  # noqa: E402
+from ucgr.envs.navix.registry import (CHANNEL_MAX, MAIN_TASKS, TAG_DOOR, TAG_GOAL, TAG_KEY, TAG_PLAYER,  # noqa: E402
+                                      TAG_WALL, default_episode_length, navix_id)
 
 L, R, F, PICK, DROP, TOGGLE, DONE = range(7)
 
@@ -30,7 +33,7 @@ KC32_SOLUTION = [R, R, F, F, R, TOGGLE, F, PICK,  # open (3, 2), pick up the key
 @pytest.fixture(scope="module")
 def tasks():
     out = {}
-    for name in nt.MAIN_TASKS:
+    for name in MAIN_TASKS:
         out[name, "substate"] = envs.make(name, "substate")
         out[name, "full"] = envs.make(name, "full")
     return out
@@ -38,7 +41,7 @@ def tasks():
 
 def _sym(obs, task):
     lay = task.layout
-    return np.round(np.asarray(obs).reshape(lay.height, lay.width, 3) * nt.CHANNEL_MAX).astype(int)
+    return np.round(np.asarray(obs).reshape(lay.height, lay.width, 3) * CHANNEL_MAX).astype(int)
 
 
 def _vsuccess(t):
@@ -52,18 +55,18 @@ def _player(state):
 
 # ------------------------------------------------------------------ registry
 def test_registry_names_and_lengths():
-    for name in nt.MAIN_TASKS:
+    for name in MAIN_TASKS:
         assert name in envs.TASKS and envs.TASKS[name][1] == ("substate", "full")
     for name in ("navix-empty-16x16", "navix-doorkey-5x5", "navix-keycorridor-s6r3", "navix-empty-8x8"):
         envs.check_task(Config(env=name, goal="full"))
     for bad in ("navix-empty-7x7", "navix-keycorridor-s3r4", "navix-doorkey-random-8x8"):
         with pytest.raises(ConfigError):
             envs.check_task(Config(env=bad))
-    assert nt.navix_id("navix-keycorridor-s3r2") == "Navix-KeyCorridorS3R2-v0"
-    assert nt.navix_id("navix-empty-16x16") == "Navix-Empty-16x16-v0"
+    assert navix_id("navix-keycorridor-s3r2") == "Navix-KeyCorridorS3R2-v0"
+    assert navix_id("navix-empty-16x16") == "Navix-Empty-16x16-v0"
     lengths = {"navix-empty": 256, "navix-empty-16x16": 1024, "navix-fourrooms": 100, "navix-doorkey": 640,
                "navix-doorkey-5x5": 250, "navix-keycorridor-s3r2": 270, "navix-keycorridor-s6r3": 1080}
-    assert {n: nt.default_episode_length(n) for n in lengths} == lengths
+    assert {n: default_episode_length(n) for n in lengths} == lengths
 
 
 def test_task_facts(tasks):
@@ -71,12 +74,12 @@ def test_task_facts(tasks):
         assert t.discrete and t.action_dim == 7
         lay = t.layout
         assert t.obs_dim == lay.height * lay.width * 3
-        assert t.goal_dim == (t.obs_dim if space == "full" else 5 + max(1, len(nt._build(name, 0).door_cells)))
+        assert t.goal_dim == (t.obs_dim if space == "full" else 5 + max(1, len(_build(name, 0).door_cells)))
         for s in ("easy", "hard"):
             g = t.eval_goals[s]
             assert g.shape == (1, t.goal_dim) and g.dtype == np.float32
         np.testing.assert_array_equal(t.eval_goals["easy"], t.eval_goals["hard"])
-        assert t.episode_length == nt.default_episode_length(name)
+        assert t.episode_length == default_episode_length(name)
     assert envs.make("navix-empty", episode_length=17).episode_length == 17
 
 
@@ -88,12 +91,12 @@ def test_doorkey_reset_hand_checked(tasks):
     assert float(s.obs.min()) >= 0.0 and float(s.obs.max()) <= 1.0
     assert _player(s) == ((1, 1), 0, -1)
     sym = _sym(s.obs, t)
-    assert tuple(sym[1, 1]) == (nt.TAG_PLAYER, 0, 0)              # player, facing east
-    assert tuple(sym[3, 1]) == (nt.TAG_KEY, 4, 0)                 # yellow key
-    assert tuple(sym[3, 3]) == (nt.TAG_DOOR, 4, 2)                # yellow door, locked
-    assert tuple(sym[6, 6]) == (nt.TAG_GOAL, 1, 0)                # green goal
-    assert (sym[1:7, 3, 0] == nt.TAG_WALL).sum() == 5             # the dividing wall, minus the door
-    assert (sym[0, :, 0] == nt.TAG_WALL).all() and (sym[:, 7, 0] == nt.TAG_WALL).all()
+    assert tuple(sym[1, 1]) == (TAG_PLAYER, 0, 0)              # player, facing east
+    assert tuple(sym[3, 1]) == (TAG_KEY, 4, 0)                 # yellow key
+    assert tuple(sym[3, 3]) == (TAG_DOOR, 4, 2)                # yellow door, locked
+    assert tuple(sym[6, 6]) == (TAG_GOAL, 1, 0)                # green goal
+    assert (sym[1:7, 3, 0] == TAG_WALL).sum() == 5             # the dividing wall, minus the door
+    assert (sym[0, :, 0] == TAG_WALL).all() and (sym[:, 7, 0] == TAG_WALL).all()
     np.testing.assert_array_equal(np.asarray(t.goal_of(s.obs)), [1, 1, 1, 0, 0, 0])
     np.testing.assert_array_equal(np.asarray(tf.goal_of(s.obs)), np.asarray(s.obs))
     np.testing.assert_array_equal(np.asarray(tf.goal_xy(s.obs)), [1, 1])
@@ -116,15 +119,15 @@ def test_keycorridor_reset_hand_checked(tasks):
     chars = {1: ".", 2: "#", 4: "D", 5: "K", 6: "B", 8: "G", 10: "P"}
     assert "".join(chars[c] for c in sym[..., 0].ravel()) == (
         "#######" "#.DPDB#" "#D#.###" "#KD.D.#" "#######")
-    assert tuple(sym[1, 4]) == (nt.TAG_DOOR, 2, 2)                # the ball room's door: locked
+    assert tuple(sym[1, 4]) == (TAG_DOOR, 2, 2)                # the ball room's door: locked
     assert sym[1, 2, 2] == 1 and sym[3, 2, 2] == 1                # other doors: closed
-    assert nt._build("navix-keycorridor-s3r2", 0).door_cells == ((1, 2), (1, 4), (2, 1), (3, 2), (3, 4))
+    assert _build("navix-keycorridor-s3r2", 0).door_cells == ((1, 2), (1, 4), (2, 1), (3, 2), (3, 4))
     np.testing.assert_array_equal(np.asarray(t.goal_of(s.obs)), [1, 3, 1, 0, 0, 0, 0, 0, 0, 0])
     # eval goal: ball held in the ball room's doorway, doors opened on the scripted way
     np.testing.assert_array_equal(t.eval_goals["easy"][0], [1, 4, 0, 0, 1, 1, 1, 1, 0, 0])
 
 
-@pytest.mark.parametrize("name", nt.MAIN_TASKS)
+@pytest.mark.parametrize("name", MAIN_TASKS)
 def test_reset_matches_navix_state(tasks, name):
     t = tasks[name, "substate"]
     s = t.reset(jax.random.PRNGKey(1))
@@ -136,10 +139,10 @@ def test_reset_matches_navix_state(tasks, name):
     np.testing.assert_array_equal(t.start_xy, [r, c])
     assert t.layout.start == (r, c)
     sym = _sym(s.obs, t)
-    assert tuple(sym[r, c]) == (nt.TAG_PLAYER, 0, d)
+    assert tuple(sym[r, c]) == (TAG_PLAYER, 0, d)
     lay = t.layout
     walls = np.array([[ch == "#" for ch in row] for row in lay.grid])
-    np.testing.assert_array_equal(walls, sym[..., 0] == nt.TAG_WALL)
+    np.testing.assert_array_equal(walls, sym[..., 0] == TAG_WALL)
 
 
 # ------------------------------------------------------------------ scripted solutions
@@ -152,8 +155,8 @@ def test_reset_matches_navix_state(tasks, name):
 ])
 def test_scripted_solution_reaches_eval_goal(tasks, name, actions):
     if actions is None:
-        actions = nt.solution(name)
-    obs, term, _ = nt.replay(name, actions)
+        actions = solution(name)
+    obs, term, _ = replay(name, actions)
     for space in ("substate", "full"):
         t = tasks[name, space]
         goal = jnp.asarray(t.eval_goals["easy"][0])
@@ -168,20 +171,20 @@ def test_scripted_solution_reaches_eval_goal(tasks, name, actions):
 def test_locked_door_needs_key_and_drop_works(tasks):
     t = tasks["navix-doorkey", "substate"]
     # unlock attempt without the key, from (3, 2) facing east: the door stays locked and blocks
-    obs, _, _ = nt.replay("navix-doorkey", [R, F, L, F, R, F, L, TOGGLE, F])
+    obs, _, _ = replay("navix-doorkey", [R, F, L, F, R, F, L, TOGGLE, F])
     assert _sym(obs[-1], t)[3, 3, 2] == 2
     np.testing.assert_array_equal(np.asarray(t.goal_of(jnp.asarray(obs[-1])))[:2], [3, 2])
     # pick the key up, drop it on (2, 2), pick it up again
-    obs, _, _ = nt.replay("navix-doorkey", [R, F, PICK, L, DROP, PICK])
+    obs, _, _ = replay("navix-doorkey", [R, F, PICK, L, DROP, PICK])
     carried = np.asarray(jax.jit(jax.vmap(t.goal_of))(jnp.asarray(obs[2:])))[:, 2:5].tolist()
     assert carried == [[0, 1, 0], [0, 1, 0], [1, 0, 0], [0, 1, 0]]
-    assert _sym(obs[4], t)[2, 2, 0] == nt.TAG_KEY
+    assert _sym(obs[4], t)[2, 2, 0] == TAG_KEY
     # KeyCorridor: the ball room's door does not open without the key, nor can it be walked through
     tk = tasks["navix-keycorridor-s3r2", "substate"]
-    obs, _, _ = nt.replay("navix-keycorridor-s3r2", [R, TOGGLE, F, F])
+    obs, _, _ = replay("navix-keycorridor-s3r2", [R, TOGGLE, F, F])
     np.testing.assert_array_equal(np.asarray(tk.goal_of(jnp.asarray(obs[-1]))), [1, 3, 1, 0, 0, 0, 0, 0, 0, 0])
     # the ball cannot be picked up with the key in hand
-    obs, _, _ = nt.replay("navix-keycorridor-s3r2", KC32_SOLUTION[:17] + [PICK])
+    obs, _, _ = replay("navix-keycorridor-s3r2", KC32_SOLUTION[:17] + [PICK])
     np.testing.assert_array_equal(np.asarray(tk.goal_of(jnp.asarray(obs[-1])))[2:5], [0, 1, 0])
 
 
@@ -190,7 +193,7 @@ def test_locked_door_needs_key_and_drop_works(tasks):
                                           ("navix-keycorridor-s3r2", KC32_SOLUTION)])
 def test_reaching_the_goal_does_not_end_or_reset(tasks, name, actions):
     extra = [DONE] * 5 + [L, L, F, F, F]                         # linger, then turn north and walk
-    obs, term, steps = nt.replay(name, actions + extra)
+    obs, term, steps = replay(name, actions + extra)
     assert not term.any()
     np.testing.assert_array_equal(steps, np.arange(1, len(obs) + 1))   # Navix's counter never reset
     t = tasks[name, "substate"]
@@ -236,7 +239,7 @@ def test_jit_vmap_and_trainer_style_rollout(tasks):
     succ = jax.vmap(t.success, (0, None))(s_end.obs, goal)
     assert succ.tolist() == [True, False, False]
     np.testing.assert_array_equal(np.asarray(goals[-1, 1, :2]), [1, 3])         # idle env stayed put
-    ref, _, _ = nt.replay("navix-keycorridor-s3r2", KC32_SOLUTION)
+    ref, _, _ = replay("navix-keycorridor-s3r2", KC32_SOLUTION)
     np.testing.assert_array_equal(np.asarray(s_end.obs[0]), ref[-1])          # jit+vmap == replay
     # single-env jit of step and of the goal functions
     s1, term1 = jax.jit(t.step)(t.reset(jax.random.PRNGKey(0)), jnp.int32(R))
@@ -271,7 +274,7 @@ def test_player_features_hand_checked():
     s = task.reset(jax.random.PRNGKey(0))
     f = np.asarray(task.obs_features(s.obs))
     assert f.shape == (8 * 8 * 21 + 8 + 8 + 4,)
-    np.testing.assert_array_equal(f[:8 * 8 * 21], np.asarray(nt.onehot_features(s.obs, 8, 8)))
+    np.testing.assert_array_equal(f[:8 * 8 * 21], np.asarray(onehot_features(s.obs, 8, 8)))
     assert list(np.nonzero(f[8 * 8 * 21:])[0]) == [1, 8 + 1, 16 + 0]
     for a in (F, F, R):
         s = task.step(s, jnp.asarray(a))[0]
@@ -302,7 +305,7 @@ def test_trainer_evaluates_the_critic_policy(tasks, monkeypatch):
     prefer "forward", the evaluation walks east from the 5x5 start to the wall, two cells from the
     goal; the untrained actor's greedy evaluation of the same carry stays at the start, four cells
     away."""
-    from ucgr.loop import make_train
+    from ucgr.training.trainer import make_train
 
     cfg = Config(env="navix-empty-5x5", method="crl", num_envs=4, unroll_length=8,
                  updates_per_round=2, batch_size=16, hidden=16, repr_dim=8, prefill_steps=64,
@@ -334,7 +337,7 @@ def test_compact_features_code_what_changes_along_the_doorkey_solution():
     and the door's state goes locked -> open when toggled. 42 units instead of the grid's 1,344."""
     t = envs.make("navix-doorkey", "substate", navix_obs="compact")
     H, W = t.layout.height, t.layout.width
-    obs = np.asarray(nt.replay("navix-doorkey", DOORKEY_SOLUTION)[0])
+    obs = np.asarray(replay("navix-doorkey", DOORKEY_SOLUTION)[0])
     f = np.asarray(jax.jit(t.obs_features)(obs))
     assert f.shape == (len(DOORKEY_SOLUTION), H + W + 4 + 3 + H + W + 3)
     sub = np.asarray(jax.jit(t.goal_of)(obs))
@@ -351,7 +354,7 @@ def test_compact_features_code_what_changes_along_the_doorkey_solution():
 
 def test_layout_seed_builds_another_layout_and_is_refused_where_it_does_not_apply(tmp_path):
     from ucgr.config import validate
-    from ucgr.loop import make_train
+    from ucgr.training.trainer import make_train
 
     base = make_train(Config(env="navix-doorkey")).task
     other = make_train(Config(env="navix-doorkey", layout_seed=3)).task
@@ -365,8 +368,8 @@ def test_layout_seed_builds_another_layout_and_is_refused_where_it_does_not_appl
 
 
 def test_layout_seed_whose_start_is_the_goal_is_a_clear_error(monkeypatch):
-    from ucgr import tasks
-    from ucgr.envs import navix as navix_pkg
+    from ucgr.envs import registry as tasks
+    from ucgr.envs.navix import task as navix_pkg
 
     def coincide(name, **kw):
         raise ValueError(f"{name} with layout_seed={kw['layout_seed']}: start and goal coincide; use another layout_seed")
@@ -382,9 +385,9 @@ def test_navix_goal_without_doors_keeps_cell_and_held_and_success_along_the_solu
 
     name = "navix-keycorridor-s3r3"
     with_doors, without = envs.make(name), envs.make(name, navix_goal="cell+held")
-    assert with_doors.goal_dim == 5 + len(nt._build(name, 0).door_cells) and without.goal_dim == 5
+    assert with_doors.goal_dim == 5 + len(_build(name, 0).door_cells) and without.goal_dim == 5
     np.testing.assert_array_equal(without.eval_goals["easy"], with_doors.eval_goals["easy"][:, :5])
-    obs, _, _ = nt.replay(name, nt.solution(name))    # every observation of the scripted solution
+    obs, _, _ = replay(name, solution(name))    # every observation of the scripted solution
     full_goals = jax.vmap(with_doors.goal_of)(obs)
     np.testing.assert_array_equal(np.asarray(jax.vmap(without.goal_of)(obs)), np.asarray(full_goals[:, :5]))
     ok_with = jax.vmap(with_doors.success, (0, None))(obs, jnp.asarray(with_doors.eval_goals["easy"][0]))
@@ -403,7 +406,7 @@ def test_navix_goal_input_codes_the_cell_one_hot_and_raw_leaves_the_goal_as_it_i
     name = "navix-keycorridor-s3r3"
     onehot, raw = envs.make(name, navix_goal_input="onehot"), envs.make(name)
     assert raw.goal_features is None
-    obs, _, _ = nt.replay(name, nt.solution(name))
+    obs, _, _ = replay(name, solution(name))
     goals = jax.vmap(onehot.goal_of)(obs)
     np.testing.assert_array_equal(np.asarray(goals), np.asarray(jax.vmap(raw.goal_of)(obs)))
     coded = np.asarray(onehot.goal_features(goals))
@@ -416,6 +419,6 @@ def test_navix_goal_input_codes_the_cell_one_hot_and_raw_leaves_the_goal_as_it_i
     both = np.asarray(envs.make(name, navix_goal_input="onehot+raw").goal_features(goals))
     np.testing.assert_array_equal(both, np.concatenate([coded, np.asarray(goals[:, :2])], 1))
     # the learner feeds the coded goal to the networks
-    from ucgr.loop import make_train
+    from ucgr.training.trainer import make_train
     tr = make_train(Config(env=name, navix_goal_input="onehot"))
     assert tr.learner._goal_in(jnp.asarray(goals)).shape == coded.shape

@@ -12,7 +12,7 @@ import pytest
 
 from ucgr.config import Config
 from ucgr.envs.navix.registry import DONE, PICKUP
-from ucgr.loop import make_train
+from ucgr.training.trainer import make_train
 
 E, T = 2, 12
 
@@ -172,7 +172,7 @@ def test_eval_goal_found_is_the_share_of_stored_states_at_an_evaluation_goal():
 def test_summary_records_first_found_steps(tmp_path, tiny_cfg):
     import json
 
-    from ucgr.runner import run
+    from ucgr.training.driver import run
 
     res = run(tiny_cfg.replace(env="navix-empty", num_envs=8), seeds=[0, 1], progress=False, run_dir=tmp_path / "r")
     summary = json.loads((res.run_dir / "summary.json").read_text())

@@ -18,9 +18,9 @@ SCRIPT = textwrap.dedent("""
     import json, sys
     import jax
     from ucgr.config import Config
-    from ucgr.runner import run
-    from ucgr.parallel import placement
-    from ucgr.loop import make_train
+    from ucgr.training.driver import run
+    from ucgr.training.placement import placement
+    from ucgr.training.trainer import make_train
     base = Config(env="pointmaze-u", method="ucgr", num_envs=16, unroll_length=8, updates_per_round=2,
                   batch_size=32, hidden=32, layers=2, repr_dim=16, prefill_steps=256, buffer_size=4096,
                   num_evals=2, eval_episodes=8, steps=256 + 2 * 2 * 128, ucgr_subset=4)

@@ -1,4 +1,4 @@
-"""The task registry (ucgr.tasks) is the one place a task is declared: a task registered there is
+"""The task registry (ucgr.envs.registry) is the one place a task is declared: a task registered there is
 listed by `ucgr envs`, validated, trained, swept and plotted with no other change; and the import
 direction holds (nothing under ucgr.envs imports ucgr.config; ucgr.config loads no JAX)."""
 
@@ -11,7 +11,8 @@ from pathlib import Path
 import pytest
 
 import ucgr
-from ucgr import cli, tasks
+from ucgr import cli
+from ucgr.envs import registry as tasks
 from ucgr.envs.catalogue import point_maze_spec
 from ucgr.config import validate
 from ucgr.errors import ConfigError
@@ -40,9 +41,10 @@ def tiny_task():
 
 
 def test_a_registered_task_is_listed_validated_trained_swept_and_plotted(tiny_task, tiny_cfg, tmp_path, capsys):
-    from ucgr import plots, sweep
+    from ucgr.report import plots
 
     # `ucgr envs` lists it from its spec
+    from ucgr.sweep import plan as sweep
     cli.main(["envs"])
     out = capsys.readouterr().out
     line = next(ln for ln in out.splitlines() if ln.startswith("pointmaze-tiny "))
@@ -77,7 +79,9 @@ def test_a_registered_task_is_listed_validated_trained_swept_and_plotted(tiny_ta
 
 def test_a_spec_alone_decides_sets_units_and_defaults():
     """Sweeps, plots and old-run defaults ask the spec, not the name's prefix."""
-    from ucgr import plots, rundir, sweep
+    from ucgr.report import plots
+    from ucgr.runs import files as rundir
+    from ucgr.sweep import plan as sweep
 
     spec = tasks.register(tasks.TaskSpec(name="gridland-one", family="gridland", description="a made-up task",
                                          build=lambda *a, **k: None, discrete=True, same_eval_sets=True,
@@ -118,15 +122,16 @@ def test_no_env_module_imports_config():
         assert not bad, f"{f.relative_to(SRC)} imports {bad}: ucgr.envs must not depend on ucgr.config"
     # the ground floor imports nothing of ucgr above it when imported (a builder imports its family's
     # module when it is called), and never ucgr.config
-    for ground in ("tasks.py", "taskspec.py", "errors.py"):
-        top = {n.split(".")[1] for n in _imports(SRC / ground, top_only=True) if n.startswith("ucgr.")}
-        assert top <= {"errors", "taskspec"}, (ground, top)
+    for ground in ("envs/registry.py", "envs/spec.py", "errors.py"):
+        top = {n for n in _imports(SRC / ground, top_only=True) if n.startswith("ucgr.")}
+        assert all(n.startswith(("ucgr.errors", "ucgr.envs")) for n in top), (ground, top)
         assert not {n for n in _imports(SRC / ground) if n.startswith("ucgr.config")}, ground
 
 
 def test_importing_config_and_the_cli_loads_no_jax():
-    code = ("import sys, ucgr.config, ucgr.cli, ucgr.tasks; ucgr.tasks.find('pointmaze-u'); "
+    code = ("import sys, ucgr.config, ucgr.cli, ucgr.envs.registry; ucgr.envs.registry.find('pointmaze-u'); "
             "print(sorted(m for m in sys.modules if m.split('.')[0] in ('jax', 'brax', 'navix', 'mujoco') "
-            "or m.startswith(('ucgr.envs.point_maze', 'ucgr.envs.ant_maze', 'ucgr.envs.navix'))))")
+            "or m.startswith(('ucgr.envs.point_maze', 'ucgr.envs.ant_maze', 'ucgr.envs.navix.'))"
+            "and m != 'ucgr.envs.navix.registry'))")   # the Navix names, which import no JAX
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]", out

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from ucgr import cli
-from ucgr.runner import run
+from ucgr.training.driver import run
 
 TIMING = {"wall_time", "steps_per_sec"}
 
@@ -118,7 +118,7 @@ def test_resume_is_bit_exact(tiny_cfg, tmp_path):
     # The same run stopped after its second checkpoint (evaluation 2) and resumed.
     part = tmp_path / "part"
     run(cfg.replace(num_evals=4), progress=False, run_dir=part)
-    from ucgr import checkpoint as ckpt
+    from ucgr.runs import checkpoint as ckpt
 
     for p in ckpt.all_checkpoints(part / "checkpoints"):
         if not p.name.startswith("ckpt_00002"):
@@ -185,8 +185,8 @@ def test_sigkill_then_resume_equals_the_run_in_one_go(reference, tmp_path, capsy
 def test_second_ctrl_c_stops_at_once(tmp_path, monkeypatch, capsys):
     """The first Ctrl-C asks for a stop at the next safe point; a second one, before it, stops the run
     where it is: no checkpoint is written and no further chunk is trained."""
-    from ucgr import checkpoint as ckpt
-    from ucgr import rundir
+    from ucgr.runs import checkpoint as ckpt
+    from ucgr.runs import files as rundir
 
     real_write, chunks_after = rundir.MetricsWriter.write, []
 
@@ -265,7 +265,7 @@ def test_compact_checkpoints_restore_bit_for_bit(tmp_path):
     checkpoint (every leaf whole) still loads."""
     import jax
 
-    from ucgr import checkpoint as ckpt
+    from ucgr.runs import checkpoint as ckpt
 
     rng = np.random.default_rng(0)
     like_of = lambda c: jax.tree.map(lambda x: jax.ShapeDtypeStruct(np.shape(x), np.asarray(x).dtype), c)
@@ -377,7 +377,7 @@ def _poison_critic_at(monkeypatch, evaluation: int):
     import jax
     import jax.numpy as jnp
 
-    train = importlib.import_module("ucgr.loop")
+    train = importlib.import_module("ucgr.training.trainer")
     real_make = train.make_train
 
     def make_train(cfg, *args):
@@ -413,7 +413,7 @@ def test_checkpoint_settings_and_allow_change(reference, tmp_path, monkeypatch, 
     """--checkpoint-every N writes a checkpoint every N evaluations and at the last; --keep-checkpoints K
     keeps the newest K; on --resume a changed setting is refused unless --allow-change names it, and
     is then used and recorded. A new run into a run directory that holds one is refused."""
-    from ucgr import checkpoint as ckpt
+    from ucgr.runs import checkpoint as ckpt
 
     assert _names(reference) == ["ckpt_00002_000.npz", "ckpt_00004_000.npz", "ckpt_00006_000.npz"]  # every 2
     d = _copy(reference, tmp_path, keep_until=2)
@@ -445,7 +445,7 @@ def test_checkpoint_settings_and_allow_change(reference, tmp_path, monkeypatch, 
 def test_yaml_and_json_config_files(reference, tmp_path, monkeypatch):
     """--config FILE takes the flags' names (hyphens or underscores) and gives the run the flags give
     it; a flag typed on top of the file wins."""
-    from ucgr import runner
+    from ucgr.training import driver as runner
 
     want = {k: v for k, v in json.loads((reference / "config.json").read_text()).items()
             if k not in ("run_dir", "resolved")}
@@ -464,7 +464,7 @@ def test_yaml_and_json_config_files(reference, tmp_path, monkeypatch):
 
 def test_chunks_cover_the_interval_in_near_equal_parts():
     """A prime interval (61 rounds, the ant at some budgets) is 10 chunks, not one 61-round chunk."""
-    from ucgr.drive import chunk_bounds as _chunk_bounds
+    from ucgr.training.chunks import chunk_bounds as _chunk_bounds
 
     for rounds in (1, 3, 10, 28, 61, 121, 1000):
         b = _chunk_bounds(rounds)
@@ -476,7 +476,7 @@ def test_chunks_cover_the_interval_in_near_equal_parts():
 def test_resume_refuses_a_checkpoint_whose_steps_do_not_match_its_chunk(tiny_cfg, tmp_path):
     """A checkpoint whose chunk number (as written by a release that chunked differently) points at
     another round than its environment steps: a clear error, not a run resumed from the wrong round."""
-    from ucgr import checkpoint as ckpt
+    from ucgr.runs import checkpoint as ckpt
     from ucgr.errors import ConfigError
 
     cfg = tiny_cfg.replace(num_evals=2, steps=256 + 2 * 3 * 128, keep_checkpoints=10)

@@ -6,8 +6,10 @@ from __future__ import annotations
 
 import pytest
 
-from ucgr import cli, sizing
-from ucgr import sweep as sw
+from ucgr import cli
+
+from ucgr.sweep import sizing
+from ucgr.sweep import plan as sw
 
 
 @pytest.mark.parametrize("suite,env", [("pointmaze", "pointmaze-u"), ("navix", "navix-doorkey"),
@@ -27,9 +29,9 @@ def test_the_dry_runs_state_is_what_the_compiled_program_holds(suite, env):
 
 
 def test_too_little_device_memory_refuses_the_cell_before_compiling(capsys, monkeypatch, tmp_path):
-    import ucgr.runner
+    import ucgr.training.driver
 
-    monkeypatch.setattr(ucgr.runner, "run", lambda *a, **k: (_ for _ in ()).throw(AssertionError("compiled")))
+    monkeypatch.setattr(ucgr.training.driver, "run", lambda *a, **k: (_ for _ in ()).throw(AssertionError("compiled")))
     out = tmp_path / "sw"
     with pytest.raises(SystemExit) as e:
         cli.main(["sweep", "--suite", "pointmaze", "--scale", "smoke", "--env", "pointmaze-u", "--method", "ucgr",

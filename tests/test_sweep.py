@@ -5,8 +5,10 @@ import json
 import numpy as np
 import pytest
 
-from ucgr import cli, errors, suites
-from ucgr import sweep as sw
+from ucgr import cli, errors
+
+from ucgr.sweep import suites
+from ucgr.sweep import plan as sw
 from ucgr.errors import ConfigError
 
 TINY = dict(num_envs=16, unroll_length=8, updates_per_round=2, batch_size=32, hidden=32, layers=1, repr_dim=16,
@@ -107,7 +109,7 @@ def _set_args(d):
 
 
 def test_interrupted_sweep_restarts_and_skips_finished_cells(tmp_path, monkeypatch, capsys):
-    from ucgr import runner
+    from ucgr.training import driver as runner
 
     cells = sw.expand(["pointmaze-u"], ["crl", "ucgr"], ["substate"], 1, TINY, {"desired": ["easy"]})
     assert [c.name for c in cells] == ["pointmaze-u__substate__crl-easy", "pointmaze-u__substate__ucgr"]
@@ -149,7 +151,7 @@ def test_interrupted_sweep_restarts_and_skips_finished_cells(tmp_path, monkeypat
 
 def _finished_run(cfg, seeds, run_dir):
     """What a fake ``runner.run`` returns for a cell that trained: its config.json and one row a seed."""
-    from ucgr import runner
+    from ucgr.training import driver as runner
 
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "config.json").write_text(json.dumps({**cfg.to_dict(), "seeds": seeds}))
@@ -158,7 +160,7 @@ def _finished_run(cfg, seeds, run_dir):
 
 
 def test_failed_cell_is_reported_and_the_others_run(tmp_path, monkeypatch, capsys):
-    from ucgr import runner
+    from ucgr.training import driver as runner
 
     def fake(cfg, seeds=None, run_dir=None, **kw):
         if cfg.method == "mega":
@@ -184,7 +186,7 @@ def test_failed_cell_is_reported_and_the_others_run(tmp_path, monkeypatch, capsy
 
 
 def test_changed_settings_refused_on_restart(tmp_path, monkeypatch):
-    from ucgr import runner
+    from ucgr.training import driver as runner
 
     d = tmp_path / "pointmaze-u__substate__ucgr"
     d.mkdir()
@@ -219,8 +221,8 @@ def _fake_run(root, name, method, desired, seeds, steps, rng, env="pointmaze-u",
 
 
 def test_plot_mean_and_std_match_numpy(tmp_path):
-    from ucgr import stats
-    from ucgr.plots import draw_figure, find_runs, report
+    from ucgr.report import stats
+    from ucgr.report.plots import draw_figure, find_runs, report
 
     rng = np.random.default_rng(0)
     seeds, steps = [0, 1, 2], [1000, 2000, 3000, 4000]
@@ -296,7 +298,7 @@ SMOKE_PARTS = {"pointmaze": ["pointmaze-u"], "navix": ["navix-empty"]}   # the c
 def _smoke_suite(tmp_path, suite, envs, capsys):
     import time
 
-    from ucgr.plots import draw_figure, find_runs
+    from ucgr.report.plots import draw_figure, find_runs
 
     out = tmp_path / suite
     t0 = time.perf_counter()
@@ -334,7 +336,7 @@ def test_smoke_suite_runs_and_draws_its_figure(tmp_path, suite, capsys):
 def test_a_method_setting_is_a_variant_only_among_that_methods_runs(tmp_path):
     """A crl run made when MEGA's default differed is not labelled by MEGA's setting; two MEGA runs
     that differ in it are."""
-    from ucgr.plots import find_runs, panels
+    from ucgr.report.plots import find_runs, panels
 
     rng = np.random.default_rng(0)
     _fake_run(tmp_path, "c", "crl", "easy", [0], [1000], rng, mega_kde_samples=10_000)
@@ -348,7 +350,7 @@ def test_a_method_setting_is_a_variant_only_among_that_methods_runs(tmp_path):
 def test_how_a_run_was_evaluated_is_not_a_variant(tmp_path):
     """Runs that differ only in how they were measured (evaluations, episodes per evaluation) are one
     configuration in a figure; a setting that changes training still tells two apart."""
-    from ucgr.plots import find_runs, panels
+    from ucgr.report.plots import find_runs, panels
 
     rng = np.random.default_rng(0)
     _fake_run(tmp_path, "a", "mega", "easy", [0], [1000], rng, num_evals=10, eval_episodes=32)
@@ -361,7 +363,7 @@ def test_how_a_run_was_evaluated_is_not_a_variant(tmp_path):
 def test_a_setting_left_unset_is_the_variant_of_the_value_it_resolved_to(tmp_path):
     """Unset (the task's default) and set to the same value are one variant; an unset setting takes
     the value the run's own ``resolved`` block records; the block itself is not a setting."""
-    from ucgr.plots import find_runs, panels
+    from ucgr.report.plots import find_runs, panels
 
     rng = np.random.default_rng(0)
     _fake_run(tmp_path, "a", "ucgr", "easy", [0], [1000], rng)                      # on_reach unset: stay
@@ -378,7 +380,7 @@ def test_a_setting_added_later_counts_as_its_default(tmp_path):
     """A finished cell whose config.json predates a setting (so lacks its key) still matches."""
     import json
 
-    from ucgr import sweep as sw
+    from ucgr.sweep import plan as sw
     from ucgr.config import Config
 
     cfg = Config(env="pointmaze-u", method="crl")
@@ -400,9 +402,9 @@ def test_a_navix_run_before_the_action_heads_is_not_taken_for_a_new_one(tmp_path
     and it loads as what it was. A point-maze one, whose behaviour did not change, still matches."""
     import json
 
-    from ucgr import sweep as sw
+    from ucgr.sweep import plan as sw
     from ucgr.config import Config
-    from ucgr.rundir import saved_config
+    from ucgr.runs.files import saved_config
 
     for env, same in (("navix-empty", False), ("pointmaze-u", True)):
         cfg = Config(env=env, method="crl")
@@ -459,7 +461,7 @@ def _ctrl_c_after_first_row(monkeypatch, cell: str):
     import signal
     import time
 
-    from ucgr import rundir
+    from ucgr.runs import files as rundir
 
     real = rundir.MetricsWriter.write
 
@@ -476,7 +478,7 @@ def _ctrl_c_after_first_row(monkeypatch, cell: str):
 
 
 def test_sweep_cell_interrupted_mid_run_resumes_where_it_stopped(two_jobs, tmp_path, monkeypatch, capsys):
-    from ucgr import checkpoint as ckpt
+    from ucgr.runs import checkpoint as ckpt
 
     cells = sw.expand(["pointmaze-u"], ["ucgr"], ["substate"], 1, TINY)
     name = cells[0].name
@@ -536,7 +538,7 @@ def test_disk_full_cell_is_stopped_not_failed_and_resumes(two_jobs, tmp_path, mo
 def test_a_full_disk_stops_the_sweep_and_the_cell_runs_again(tmp_path, monkeypatch, capsys):
     """The other cells would need the same disk: the sweep stops at the stopped cell (exit code 4),
     the cells after it stay pending, and started again it runs them all."""
-    from ucgr import runner
+    from ucgr.training import driver as runner
 
     calls = []
 

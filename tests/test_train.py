@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from ucgr import envs
-from ucgr.evaluate import episode_metrics, rollout
-from ucgr.loop import make_train
+from ucgr.training.evaluate import episode_metrics, rollout
+from ucgr.training.trainer import make_train
 
 
 def _leaves(tree):
@@ -63,7 +63,7 @@ def test_metrics_of_scripted_policies_in_the_maze():
 
 
 def test_runner_writes_run_directory(tiny_cfg, tmp_path):
-    from ucgr.runner import run
+    from ucgr.training.driver import run
 
     res = run(tiny_cfg.replace(method="ucgr"), progress=False, run_dir=tmp_path / "run")
     d = res.run_dir
@@ -80,11 +80,11 @@ def test_runner_writes_run_directory(tiny_cfg, tmp_path):
     assert saved["resolved"]["eval_policy"] == "greedy" and saved["eval_policy"] is None
     assert json.loads((d / "summary.json").read_text())["env_steps_per_update"] == steps_per_update
     assert len(list((d / "curriculum").glob("eval_*.png"))) == tiny_cfg.num_evals
-    from ucgr.frames import curriculum_gif
+    from ucgr.report.frames import curriculum_gif
 
     assert curriculum_gif(d).is_file()
     # params.msgpack reloads into a fresh learner state: the trained networks, not the fresh ones
-    from ucgr.checkpoint import load_params, save_params as _save_params
+    from ucgr.runs.checkpoint import load_params, save_params as _save_params
 
     fresh = jax.vmap(make_train(tiny_cfg.replace(method="ucgr")).fresh)(jnp.stack([jax.random.PRNGKey(5)]))
     got = load_params(d / "params.msgpack", fresh.learner)
@@ -96,7 +96,9 @@ def test_runner_writes_run_directory(tiny_cfg, tmp_path):
 def test_a_run_too_big_for_memory_is_refused_before_compiling(tiny_cfg, tmp_path, monkeypatch):
     import pytest
 
-    from ucgr import drive, runner
+    from ucgr.training import chunks as drive
+
+    from ucgr.training import driver as runner
     from ucgr.errors import ConfigError
 
     monkeypatch.setattr(drive, "physical_memory", lambda: 1 << 10)   # a 1 KiB machine
@@ -108,7 +110,8 @@ def test_a_run_too_big_for_memory_is_refused_before_compiling(tiny_cfg, tmp_path
 def test_update_ratio_defaults_follow_the_task_family():
     """--updates-per-round left unset takes its family's default; the paper scale of every suite
     runs JaxGCRL's ratio (one update per 16 env steps); a value given is kept."""
-    from ucgr import suites, tasks
+    from ucgr.sweep import suites
+    from ucgr.envs import registry as tasks
     from ucgr.config import FAMILY_DEFAULTS, PAPER_STEPS_PER_UPDATE, Config, ratio_text, resolve
 
     for env, discrete in (("pointmaze-u", False), ("antmaze-u", False), ("navix-empty", True)):
@@ -141,7 +144,7 @@ def test_number_of_environments_follows_the_task_family():
 def test_goal_diversity_of_scripted_commands():
     """distinct_goals and top_goal_share on a hand-counted list: goals a, a, a, b, c, b (6 commands,
     3 distinct, the most common 3 of 6), with two unused slots holding a fourth goal."""
-    from ucgr.evaluate import goal_diversity
+    from ucgr.training.evaluate import goal_diversity
 
     a, b, c, d = [0.0, 1.0], [2.0, 1.0], [1.0, 2.0], [5.0, 5.0]
     goals = jnp.array([a, a, a, b, c, b, d, d])
@@ -179,7 +182,7 @@ def test_a_run_whose_checkpoints_cannot_fit_on_disk_is_refused_before_compiling(
 
     import pytest
 
-    from ucgr import runner
+    from ucgr.training import driver as runner
     from ucgr.errors import ConfigError
 
     usage = namedtuple("usage", "total used free")
@@ -193,7 +196,7 @@ def test_a_run_whose_checkpoints_cannot_fit_on_disk_is_refused_before_compiling(
 def test_first_training_episodes_command_prefill_goals(tiny_cfg, method):
     """After the prefill, ucgr and mega command achieved goals of the prefill, crl its desired
     goals; none commands the start state the envs began with."""
-    from ucgr.loop import make_train
+    from ucgr.training.trainer import make_train
 
     trainer = make_train(tiny_cfg.replace(method=method))
     c = jax.jit(trainer.init)(jax.random.PRNGKey(0))
@@ -211,7 +214,7 @@ def test_first_training_episodes_command_prefill_goals(tiny_cfg, method):
 def test_the_driver_matches_the_pure_train_function(tiny_cfg, tmp_path):
     """The command-line driver (prefill through the training program, learning traced) and the
     pure ``train(key)`` give the same rows: same draws, same updates."""
-    from ucgr.runner import run
+    from ucgr.training.driver import run
 
     cfg = tiny_cfg.replace(method="mega")
     res = run(cfg, progress=False, run_dir=tmp_path / "run")
@@ -226,8 +229,8 @@ def test_the_driver_matches_the_pure_train_function(tiny_cfg, tmp_path):
 def test_the_python_api_train_stays_a_function_after_the_loop_is_imported():
     """``ucgr.train(cfg)`` is the README's API; no submodule of that name may shadow it."""
     import ucgr
-    import ucgr.loop  # noqa: F401
-    import ucgr.runner  # noqa: F401
+    import ucgr.training.trainer  # noqa: F401
+    import ucgr.training.driver  # noqa: F401
 
     assert callable(ucgr.train) and ucgr.train.__module__ == "ucgr"
 
@@ -240,8 +243,8 @@ def test_start_distance_correlation_is_known_on_a_layout(tiny_cfg, env):
     import jax
     import jax.numpy as jnp
 
-    from ucgr import diagnostics
-    from ucgr.loop import make_train
+    from ucgr.training import diagnostics
+    from ucgr.training.trainer import make_train
 
     tr = make_train(tiny_cfg.replace(env=env, method="ucgr"))
     lay, size = tr.task.layout, tr.task.cell_size

@@ -15,7 +15,7 @@ from ucgr.errors import ConfigError
 def train(config: "Config | dict | None" = None, **overrides):
     """Train one run (the same as ``ucgr train``) and return its ``RunResult``."""
     from ucgr.config import from_dict
-    from ucgr.runner import run
+    from ucgr.training.driver import run
 
     if config is None:
         config = Config()
@@ -27,7 +27,7 @@ def train(config: "Config | dict | None" = None, **overrides):
 
 
 def make_train(config: "Config"):
-    from ucgr.loop import make_train as _make_train
+    from ucgr.training.trainer import make_train as _make_train
 
     return _make_train(config)
 

@@ -17,7 +17,7 @@ import click
 
 from ucgr.config import Config, SETTINGS, from_dict, load_config_file, validate
 from ucgr.errors import ConfigError, Fault, SweepFailed
-from ucgr.rundir import resume_settings
+from ucgr.runs.files import resume_settings
 
 
 def _flag_type(f):
@@ -75,9 +75,9 @@ def resume_config(ctx, kwargs, config_file, run_dir, allow_change):
 @click.pass_context
 def cli(ctx):
     """ucgr: unsupervised goal-conditioned RL with contrastive critics (UCGR, CRL, MEGA)."""
-    # Reuse compiled programs across runs (see ucgr.cache); the benchmark measures real compiles.
+    # Reuse compiled programs across runs (see ucgr.training.cache); the benchmark measures real compiles.
     if ctx.invoked_subcommand not in (None, "bench", "envs"):
-        from ucgr.cache import enable_compilation_cache
+        from ucgr.training.cache import enable_compilation_cache
 
         enable_compilation_cache()
 
@@ -98,12 +98,12 @@ def cli(ctx):
 @click.pass_context
 def train(ctx, config_file, quiet, num_seeds, distributed, resume_dir, allow_change, **kwargs):
     """Train one agent and write a run directory (config, metrics, curriculum frames, parameters)."""
-    from ucgr.runner import run
+    from ucgr.training.driver import run
 
     if distributed:
         import os
 
-        from ucgr.parallel import init_distributed
+        from ucgr.training.placement import init_distributed
 
         n = os.environ.get("JAX_NUM_PROCESSES")
         pid = os.environ.get("JAX_PROCESS_ID")
@@ -155,7 +155,7 @@ def bench(ctx, config_file, methods, seed_counts, rounds, reps, out, parts, **kw
     for m in names:
         if m not in METHODS:
             raise ConfigError(f"--methods: unknown method '{m}'; choose from {', '.join(METHODS)}")
-    from ucgr.bench import bench as run_bench
+    from ucgr.training.bench import bench as run_bench
 
     res = run_bench(cfg, names, counts, rounds, reps, parts=parts, echo=click.echo)
     if out:
@@ -166,7 +166,7 @@ def bench(ctx, config_file, methods, seed_counts, rounds, reps, out, parts, **kw
 @cli.command()
 def envs():
     """List every task with its goal spaces and evaluation sets."""
-    from ucgr import tasks
+    from ucgr.envs import registry as tasks
 
     # Listed from the task registry's specs: nothing is built (an ant would load Brax, a Navix task
     # compile its layout).
@@ -196,7 +196,7 @@ def envs():
 @click.option("--out", type=click.Path(dir_okay=False), default=None, help="GIF path (default RUN_DIR/curriculum.gif)")
 def curriculum(run_dir, fps, out):
     """Assemble a run's curriculum frames into one animated GIF."""
-    from ucgr.frames import curriculum_gif
+    from ucgr.report.frames import curriculum_gif
 
     try:
         path = curriculum_gif(Path(run_dir), out, fps)
@@ -221,7 +221,7 @@ def plot(dirs, metrics, eval_set, out, title):
     OUT/<metric>.png and .pdf and OUT/final.md and .csv (each cell's final metrics, mean ± std over
     seeds). A single run directory also gets its three training curves in DIR/curves.png, as before.
     """
-    from ucgr.plots import find_runs, report, training_curves
+    from ucgr.report.plots import find_runs, report, training_curves
 
     for d in dirs:
         if not Path(d).is_dir():
@@ -285,17 +285,17 @@ def sweep(suite, scale, envs_, methods, goals, seeds, first_seed, sets, config_f
     and the others go on (exit code 1 at the end). --launcher ray / slurm runs each cell on a cluster
     (OUT on a filesystem every worker shares): docs/cluster.md.
     """
-    from ucgr import sweep as sw
+    from ucgr.sweep import plan as sw
 
     cells, fast, jobs, out = sw.plan(suite, scale, envs_, methods, goals, seeds, first_seed, sets, config_file,
                                      out, jobs, fast_compile)
-    from ucgr import launch
+    from ucgr.sweep import launch
 
     runner_of_cells = launch.make(launcher, jobs=jobs, fast=fast, progress=not quiet, address=address,
                                   cell_cpus=cell_cpus, cell_gpus=cell_gpus, retries=retries,
                                   slurm_partition=slurm_partition, slurm_time=slurm_time)
     if dry_run or device_memory:
-        from ucgr.sizing import size_cells
+        from ucgr.sweep.sizing import size_cells
 
         lines = size_cells(cells, device_memory)   # shapes only: refuses before anything compiles
         if dry_run:
@@ -311,7 +311,7 @@ def sweep(suite, scale, envs_, methods, goals, seeds, first_seed, sets, config_f
         failed = e
     done = [out / c.name for c in cells if (out / c.name / sw.DONE).is_file()]
     if do_plot and done:
-        from ucgr.plots import report
+        from ucgr.report.plots import report
 
         for p in report(done, out / "figures", ["success", "maintenance", "distance"], title=suite or ""):
             click.echo(f"wrote {p}")
@@ -330,7 +330,7 @@ def sweep(suite, scale, envs_, methods, goals, seeds, first_seed, sets, config_f
 def render(run_dir, episodes, steps, seed, every):
     """Roll out evaluation episodes from a run's last checkpoint: RUN_DIR/render/trajectories.png (top-down
     paths over the maze) and, for the ant, RUN_DIR/render/episodes.html (Brax's viewer)."""
-    from ucgr.render import render as run_render
+    from ucgr.report.render import render as run_render
 
     if not Path(run_dir).is_dir():
         raise ConfigError(f"no run directory {run_dir}")
@@ -343,7 +343,7 @@ def table(args):
     """The docs' tables from committed run folders: DIRS (a row per run), --final CSV..., --summary,
     --claims or --corr DIR... (verdicts with intervals), --update PAGE... (every marked table of a
     page), --collect SWEEP DEST (a sweep's small files)."""
-    from ucgr import tables
+    from ucgr.report import tables
 
     if not args:
         raise ConfigError("ucgr table needs run folders, or --final/--summary/--claims/--corr/--update/--collect")

@@ -13,10 +13,10 @@ import weakref
 from dataclasses import dataclass, field, fields
 from typing import Any, Optional
 
-from ucgr import tasks as _tasks
-from ucgr.loggers import LOGGERS
+from ucgr.envs import registry as _tasks
+from ucgr.runs.loggers import LOGGERS
 from ucgr.errors import ConfigError, closest
-from ucgr.taskspec import (ANT_PIPELINES, GOAL_SPACES, NAVIX_GOAL_INPUTS, NAVIX_GOALS,  # noqa: F401  (the
+from ucgr.envs.spec import (ANT_PIPELINES, GOAL_SPACES, NAVIX_GOAL_INPUTS, NAVIX_GOALS,  # noqa: F401  (the
                            NAVIX_OBS, TaskOptions)                                     # tasks' choices)
 
 METHODS = ("ucgr", "crl", "mega", "achieved")
@@ -173,7 +173,7 @@ class Config:
 
 SETTINGS = {f.name: f for f in fields(Config)}
 
-# Cross-checks against the task registry (ucgr.tasks), which these choices come from.
+# Cross-checks against the task registry (ucgr.envs.registry), which these choices come from.
 if _tasks.find(SETTINGS["env"].default) is None:
     raise ImportError(f"the default task {SETTINGS['env'].default!r} is not in the task registry")
 if SETTINGS["goal"].default not in GOAL_SPACES or SETTINGS["pipeline"].default not in ANT_PIPELINES:
@@ -197,7 +197,7 @@ ACTION_SPACE_DEFAULTS = {
     "eval_policy": ("greedy", "sample"),
 }
 
-# Settings whose default (None) depends on the task family: each task's spec holds it (ucgr.tasks).
+# Settings whose default (None) depends on the task family: each task's spec holds it (ucgr.envs.registry).
 # The update ratio is chosen per family by measured time to success on the CPU (README).
 FAMILY_DEFAULTS = {
     "updates_per_round": {fam: spec.updates_per_round for fam, spec in _tasks.families().items()},

@@ -1,18 +1,18 @@
 """Tasks by name: ``make(name, goal=...)`` builds a task; ``check_task`` validates without building.
 
 The names, and what is known of each task before it is built, are the registry's
-(:mod:`ucgr.tasks`); this package holds the tasks themselves. Nothing here imports ``ucgr.config``.
+(:mod:`ucgr.envs.registry`); this package holds the tasks themselves. Nothing here imports ``ucgr.config``.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
 
-from ucgr import tasks as _registry
+from ucgr.envs import registry as _registry
 from ucgr.envs.base import Task
 from ucgr.errors import ConfigError
-from ucgr.tasks import register
-from ucgr.taskspec import GOAL_SPACES, TaskOptions, TaskSpec
+from ucgr.envs.registry import register
+from ucgr.envs.spec import GOAL_SPACES, TaskOptions, TaskSpec
 
 
 class _TaskTable(Mapping):

@@ -44,8 +44,8 @@ from ucgr.envs import ant_contacts
 from ucgr.envs.base import Task
 from ucgr.envs.layouts import Layout
 from ucgr.envs.maze_goals import maze_goal_spaces
-from ucgr.taskspec import ANT_PIPELINES as PIPELINES
-from ucgr.taskspec import GOAL_SPACES
+from ucgr.envs.spec import ANT_PIPELINES as PIPELINES
+from ucgr.envs.spec import GOAL_SPACES
 
 CELL = 4.0                 # metres per layout cell
 WALL_HEIGHT = 2.0          # metres (box half-height 1.0)
@@ -138,7 +138,7 @@ def load_system(layout: Layout, pipeline: str, merge_walls: bool = True):
         raise ValueError(f"pipeline must be one of {PIPELINES}, got {pipeline!r}")
     import mujoco
 
-    from ucgr.deps import broken_build
+    from ucgr.envs.deps import broken_build
 
     try:
         # MJX prints "Failed to import warp" on import when the optional Warp backend is absent.

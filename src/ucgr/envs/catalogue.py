@@ -1,29 +1,27 @@
-"""The built-in tasks, as specs for the registry (:mod:`ucgr.tasks`, which loads them on first use).
+"""The built-in tasks, as specs for the registry (:mod:`ucgr.envs.registry`, which loads them on first use).
 
 Each builder imports its family's module only when it is called, so listing or checking a task
-imports no JAX, Brax or Navix.
+imports no JAX, Brax or Navix: those imports sit inside the builders on purpose.
 """
 
 from __future__ import annotations
 
+from ucgr.envs import layouts
+from ucgr.envs.navix import registry as navix_registry
+from ucgr.envs.spec import TaskSpec
 from ucgr.errors import ConfigError
-from ucgr.taskspec import TaskSpec
 
 def _builtin_layout(variant):
     def layout():
-        from ucgr.envs.layouts import BUILTIN
-
-        return BUILTIN[variant]
+        return layouts.BUILTIN[variant]
     return layout
 
 
 def _check_maze(path: str) -> None:
     """A --maze file that parses as a layout, or a one-line ConfigError (nothing is built)."""
-    from ucgr.envs.layouts import LayoutError, load_layout
-
     try:
-        load_layout(path)
-    except LayoutError as e:
+        layouts.load_layout(path)
+    except layouts.LayoutError as e:
         raise ConfigError(f"bad maze {path}: {e}") from None
 
 
@@ -31,10 +29,9 @@ def point_maze_builder(layout=None):
     """A builder of the point mass on ``layout`` (a Layout, a callable returning one, or None: the
     --maze file)."""
     def build(spec, goal, *, maze=None, success_radius=0.25, episode_length=None, **_):
-        from ucgr.envs.layouts import load_layout
-        from ucgr.envs.point_maze import make_point_maze
+        from ucgr.envs.point_maze import make_point_maze   # JAX, off the path of listing and checking
 
-        lay = load_layout(maze) if layout is None else (layout() if callable(layout) else layout)
+        lay = layouts.load_layout(maze) if layout is None else (layout() if callable(layout) else layout)
         return make_point_maze(lay, goal=goal, success_radius=success_radius, episode_length=episode_length,
                                name=spec.name)
     return build
@@ -42,7 +39,7 @@ def point_maze_builder(layout=None):
 
 def point_maze_episode_length(layout):
     def n():
-        from ucgr.envs.point_maze import default_episode_length
+        from ucgr.envs.point_maze import default_episode_length   # JAX, as above
 
         return default_episode_length(layout() if callable(layout) else layout)
     return n
@@ -56,37 +53,32 @@ def point_maze_spec(name: str, layout, description: str, **kw) -> TaskSpec:
 
 def _ant_builder(variant):
     def build(spec, goal, *, episode_length=None, pipeline="spring", **_):
-        from ucgr.envs.ant_maze import make_ant_maze
-        from ucgr.envs.layouts import BUILTIN
+        from ucgr.envs.ant_maze import make_ant_maze   # Brax, imported only when an ant is built
 
-        return make_ant_maze(BUILTIN[variant], goal=goal, episode_length=episode_length, pipeline=pipeline,
+        return make_ant_maze(layouts.BUILTIN[variant], goal=goal, episode_length=episode_length, pipeline=pipeline,
                              name=spec.name)
     return build
 
 
 def _ant_episode_length():
-    from ucgr.envs.ant_maze import EPISODE_LENGTH
+    from ucgr.envs.ant_maze import EPISODE_LENGTH   # Brax, as above
 
     return EPISODE_LENGTH
 
 
 def _navix_build(spec, goal, *, episode_length=None, navix_obs="compact", layout_seed=0,
                  navix_goal="cell+held+doors", navix_goal_input="raw", **_):
-    from ucgr.envs.navix import make_navix
+    from ucgr.envs.navix import task as navix_task   # Navix, imported only when a gridworld is built
 
     try:
-        return make_navix(spec.name, goal=goal, episode_length=episode_length, obs_coding=navix_obs,
+        return navix_task.make_navix(spec.name, goal=goal, episode_length=episode_length, obs_coding=navix_obs,
                           layout_seed=layout_seed, goal_fields=navix_goal, goal_input=navix_goal_input)
     except ValueError as e:   # e.g. a layout whose start and goal coincide
         raise ConfigError(str(e)) from None
 
 
 def _navix_episode_length(name):
-    def n():
-        from ucgr.envs.navix.registry import default_episode_length
-
-        return default_episode_length(name)
-    return n
+    return lambda: navix_registry.default_episode_length(name)
 
 
 def navix_spec(name: str, description: str, listed: bool = True) -> TaskSpec:
@@ -97,11 +89,6 @@ def navix_spec(name: str, description: str, listed: bool = True) -> TaskSpec:
 
 
 _MAZES = {"u": "U", "big": "Big", "hardest": "Hardest"}
-_NAVIX = (("navix-empty", "Navix empty 8x8 room: reach the goal tile"),
-          ("navix-fourrooms", "Navix FourRooms 19x19: reach the goal tile"),
-          ("navix-doorkey", "Navix DoorKey 8x8: fetch the key, open the door, reach the goal"),
-          ("navix-keycorridor-s3r2", "Navix KeyCorridor S3R2: key, locked door, pick up the ball"),
-          ("navix-keycorridor-s3r3", "Navix KeyCorridor S3R3: key, locked door, pick up the ball"))
 
 
 def builtin() -> list[TaskSpec]:
@@ -113,14 +100,12 @@ def builtin() -> list[TaskSpec]:
     out += [TaskSpec(name=f"antmaze-{k}", family="antmaze", description=f"Brax ant in the {v} maze (4 m cells)",
                      build=_ant_builder(k), episode_length=_ant_episode_length, layout=_builtin_layout(k),
                      distance_unit="m", updates_per_round=256, packages_family="antmaze") for k, v in _MAZES.items()]
-    return out + [navix_spec(n, d) for n, d in _NAVIX]
+    return out + [navix_spec(n, navix_registry.description(n)) for n in navix_registry.MAIN_TASKS]
 
 
 def navix_sizes(known) -> list[TaskSpec]:
     """Every other Navix size (navix-empty-16x16, navix-doorkey-5x5, navix-keycorridor-s6r3, ...), from
     ucgr.envs.navix.registry: looked up on the first name the registry does not know."""
-    from ucgr.envs.navix import registry as navix_registry
-
     return [navix_spec(n, navix_registry.description(n), listed=False) for n in navix_registry.names() if n not in known]
 
 

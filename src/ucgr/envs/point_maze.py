@@ -27,7 +27,7 @@ import numpy as np
 from ucgr.envs.base import Task
 from ucgr.envs.layouts import Layout
 from ucgr.envs.maze_goals import maze_goal_spaces
-from ucgr.taskspec import GOAL_SPACES
+from ucgr.envs.spec import GOAL_SPACES
 
 MAX_SPEED = 0.2
 DAMPING = 0.9

@@ -12,7 +12,7 @@ import numpy as np
 
 from ucgr.envs.navix.registry import (CHANNEL_MAX, TAG_BALL, TAG_DOOR, TAG_FLOOR, TAG_GOAL, TAG_KEY,
                                       TAG_PLAYER, TAG_WALL)
-from ucgr.taskspec import NAVIX_OBS
+from ucgr.envs.spec import NAVIX_OBS
 
 def _decoder(b):
     """obs (..., H*W*3) -> substate goal (..., 5 + n_doors), for the built layout ``b``
@@ -45,7 +45,7 @@ def _decoder(b):
     return decode
 
 
-OBS_CODINGS = NAVIX_OBS   # one definition: the registry's (ucgr.tasks)
+OBS_CODINGS = NAVIX_OBS   # one definition: the registry's (ucgr.envs.registry)
 
 
 def cell_onehot_goal(H: int, W: int, keep_raw: bool = False):

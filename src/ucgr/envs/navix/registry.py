@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ucgr.taskspec import GOAL_SPACES, NAVIX_GOAL_INPUTS, NAVIX_GOALS  # noqa: F401  (one definition)
+from ucgr.envs.spec import GOAL_SPACES, NAVIX_GOAL_INPUTS, NAVIX_GOALS  # noqa: F401  (one definition)
 
 # MiniGrid action set (Navix's DEFAULT_ACTION_SET)
 LEFT, RIGHT, FORWARD, PICKUP, DROP, TOGGLE, DONE = range(7)

@@ -50,7 +50,7 @@ class _Case:
 
 
 def _cases(cfg: Config, rounds: int, seeds: Sequence[int], parts: bool):
-    from ucgr.loop import make_train
+    from ucgr.training.trainer import make_train
 
     tr = make_train(cfg)
     cfg = tr.cfg   # with the action space's defaults filled in

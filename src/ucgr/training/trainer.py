@@ -23,9 +23,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from ucgr import envs
-from ucgr import diagnostics
-from ucgr.diagnostics import CMD_LOG
-from ucgr import evaluate as evaluation
+from ucgr.training import diagnostics
+from ucgr.training.diagnostics import CMD_LOG
+from ucgr.training import evaluate as evaluation
 from ucgr.config import Config, resolved, validated
 from ucgr.crl import buffer as replay
 from ucgr.crl.learner import Learner, LearnerState

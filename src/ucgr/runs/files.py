@@ -6,7 +6,7 @@ and a ``resolved`` block: every task-dependent setting's value for this run), ``
 ``checkpoints/``, ``curriculum/`` frames and ``params.msgpack``. This module names those files and
 reads them back (plots, sweeps, render and benchmarks read through it, including runs saved by older
 versions of ucgr: ``with_defaults``, ``saved_config``); a run writes them through its
-``ucgr.runfolder.RunFolder``.
+``ucgr.runs.folder.RunFolder``.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import json
 import os
 from pathlib import Path
 
-from ucgr import tasks as _tasks
+from ucgr.envs import registry as _tasks
 from ucgr.config import ACTION_SPACE_DEFAULTS, EVAL_SETS, FAMILY_DEFAULTS, Config, from_dict, resolve
 from ucgr.errors import ConfigError
 

@@ -1,7 +1,7 @@
 """The paper's experiments as data: which tasks, goal spaces and methods, at which budget.
 
 A suite is a grid (tasks × goal spaces × methods × seeds) and, per scale, the settings every one of
-its cells shares. ``ucgr.sweep.expand`` turns it into cells, applying the fairness rules (every
+its cells shares. ``ucgr.sweep.plan.expand`` turns it into cells, applying the fairness rules (every
 method shares every setting but the goal strategy; ``crl`` gets one cell per evaluation set it is
 compared on, ``ucgr`` and ``mega`` one cell evaluated on both).
 
@@ -9,7 +9,7 @@ Scales:
 
 - ``smoke``: every cell runs the minimum (random prefill, a couple of rounds of two updates, two
   evaluations) with the smallest networks, and compiles quickly (XLA's optimisations and its newer
-  CPU emitters off, ``ucgr.cache.fast_compile_vars``): it checks that every cell of a suite builds,
+  CPU emitters off, ``ucgr.training.cache.fast_compile_vars``): it checks that every cell of a suite builds,
   trains, evaluates and plots; its numbers mean nothing.
 - ``cpu``: the default settings, with budgets sized so that a suite finishes on a 2-core machine in a
   few hours (pointmaze and navix; the ant suites at this scale are a short look, not a result).
@@ -21,6 +21,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from ucgr.config import METHODS
+from ucgr.envs.navix.registry import MAIN_TASKS as _NAVIX
 
 SCALES = ("smoke", "cpu", "paper")
 
@@ -67,7 +68,6 @@ def _paper_ratio() -> dict:
 # Every method, the baseline first (the order of a suite's cells).
 _METHODS = ("crl", *(m for m in METHODS if m != "crl"))
 _MAZES = ("u", "big", "hardest")
-_NAVIX = ("navix-empty", "navix-fourrooms", "navix-doorkey", "navix-keycorridor-s3r2", "navix-keycorridor-s3r3")
 
 
 def _smoke(seeds=2, **extra):
@@ -95,7 +95,7 @@ SUITES = {
         {
             "smoke": _smoke(),
             "cpu": Scale(seeds=8, settings=dict(num_evals=20),
-                         note="8 seeds: the fewest that separate methods with intervals (ucgr.stats)",
+                         note="8 seeds: the fewest that separate methods with intervals (ucgr.report.stats)",
                          steps={"pointmaze-u": 2_000_000, "pointmaze-big": 3_000_000, "pointmaze-hardest": 4_000_000}),
             "paper": Scale(seeds=3, settings=dict(num_evals=50, **_paper_ratio()),
                            steps={"pointmaze-u": 10_000_000, "pointmaze-big": 20_000_000,
@@ -113,7 +113,7 @@ SUITES = {
         {
             "smoke": _smoke(),
             "cpu": Scale(seeds=8, settings=dict(num_evals=10),
-                         note="8 seeds: the fewest that separate methods with intervals (ucgr.stats)",
+                         note="8 seeds: the fewest that separate methods with intervals (ucgr.report.stats)",
                          steps={"navix-empty": 200_000, "navix-fourrooms": 300_000, "navix-doorkey": 300_000,
                                 "navix-keycorridor-s3r2": 300_000, "navix-keycorridor-s3r3": 300_000}),
             "paper": Scale(seeds=3, settings=dict(num_evals=50, **_paper_ratio()), steps={t: 50_000_000 for t in _NAVIX},

@@ -25,16 +25,16 @@ def carry_shapes(cfg, seeds):
     """The cell's Trainer and its carry as ShapeDtypeStructs (every seed)."""
     import jax
 
-    from ucgr.drive import seed_keys
-    from ucgr.loop import make_train
+    from ucgr.training.chunks import seed_keys
+    from ucgr.training.trainer import make_train
 
     trainer = make_train(cfg)
     return trainer, jax.eval_shape(trainer.compiled().fresh, seed_keys(seeds))   # nothing compiled or allocated
 
 
 def cell_size(cfg, seeds) -> CellSize:
-    from ucgr import checkpoint as ckpt
-    from ucgr.drive import state_bytes
+    from ucgr.runs import checkpoint as ckpt
+    from ucgr.training.chunks import state_bytes
 
     trainer, like = carry_shapes(cfg, seeds)
     filled = (trainer.cfg.prefill_rounds + trainer.total_rounds) * trainer.cfg.unroll_length
@@ -42,7 +42,7 @@ def cell_size(cfg, seeds) -> CellSize:
 
 
 def _gib(n: int) -> str:
-    from ucgr.runfolder import gib
+    from ucgr.runs.folder import gib
 
     return gib(n)
 

@@ -5,8 +5,8 @@
     ucgr table --collect sweeps/onreach-doorkey docs/figures/frontier-doorkey  # a sweep's small files
     ucgr table --update docs/results.md     # every marked table of a page regenerated
     ucgr table --final docs/figures/pointmaze-u/final.csv ...   # ucgr plot's final.csv files, a row per task
-    ucgr table --summary DIR ...   # the README's table (IQM and interval per method, ucgr.verdicts)
-    ucgr table --claims DIR ...    # the paper's claims and their verdicts (ucgr.verdicts)
+    ucgr table --summary DIR ...   # the README's table (IQM and interval per method, ucgr.report.verdicts)
+    ucgr table --claims DIR ...    # the paper's claims and their verdicts (ucgr.report.verdicts)
     ucgr table --corr DIR ...      # what the curricula's scores track
     ucgr table --file benchmarks/data/cell-sizes.txt   # a benchmark's committed table, verbatim
 
@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ucgr import rundir
+from ucgr.runs import files as rundir
 
 SETTINGS = ("on_reach", "stagger", "infonce", "gamma", "mega_q_adaptive", "ucgr_subset", "ucgr_candidates",
             "updates_per_round", "navix_goal", "navix_goal_input")
@@ -140,7 +140,7 @@ def _make(args, root=Path(".")):
     if args and args[0] == "--file":   # a committed benchmark's table, as its script wrote it
         return (root / args[1]).read_text().rstrip("\n")
     if args and args[0] in ("--summary", "--claims", "--corr"):
-        from ucgr import verdicts
+        from ucgr.report import verdicts
 
         make = {"--summary": verdicts.summary_table, "--claims": verdicts.claims_table,
                 "--corr": verdicts.correlation_table}[args[0]]

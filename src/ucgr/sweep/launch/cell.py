@@ -37,7 +37,7 @@ def cell_state(d: Path) -> str:
 def fast_compile(on: bool):
     """XLA's optimisations off for the duration (smoke runs: compilation is their whole cost). The
     workers of a sweep with several jobs also start with the older CPU emitters
-    (:func:`ucgr.cache.fast_compile_vars`), which a running process cannot switch to."""
+    (:func:`ucgr.training.cache.fast_compile_vars`), which a running process cannot switch to."""
     import jax
 
     if not on:
@@ -69,7 +69,7 @@ def environ(variables: dict):
 def train_cell(cell_dict: dict, run_dir: str, resume: bool, progress: bool = False, fast: bool = False) -> dict:
     """Train one cell (all its seeds vmapped) and write its done marker. Returns its outcome; never raises
     for a failed run (KeyboardInterrupt and the runner's Interrupted do propagate)."""
-    from ucgr import runner
+    from ucgr.training import driver as runner
 
     d = Path(run_dir)
     cfg = from_dict({**cell_dict["config"], "run_dir": str(d)})
@@ -104,9 +104,9 @@ def run_cell_here(cell_dict: dict, run_dir: str, fast: bool = False) -> dict:
     it is, a partial one resumes from its checkpoint, a stale one starts again cleanly."""
     import socket
 
-    from ucgr.cache import enable_compilation_cache
+    from ucgr.training.cache import enable_compilation_cache
 
-    enable_compilation_cache()   # a worker is a command line of its own: the same cache (ucgr.cache)
+    enable_compilation_cache()   # a worker is a command line of its own: the same cache (ucgr.training.cache)
     d = Path(run_dir)
     state = cell_state(d)
     if state == "done":

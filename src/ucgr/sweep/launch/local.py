@@ -8,7 +8,7 @@ import os
 from pathlib import Path
 
 from ucgr.errors import Interrupted
-from ucgr.launch.cell import train_cell
+from ucgr.sweep.launch.cell import train_cell
 
 
 def _worker_init(fast: bool):
@@ -24,9 +24,9 @@ def _worker_init(fast: bool):
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
     except (OSError, AttributeError):
         pass
-    from ucgr.cache import enable_compilation_cache
+    from ucgr.training.cache import enable_compilation_cache
 
-    enable_compilation_cache()   # a worker is a command line of its own: the same cache (ucgr.cache)
+    enable_compilation_cache()   # a worker is a command line of its own: the same cache (ucgr.training.cache)
     if fast:
         import jax
 

@@ -10,7 +10,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ucgr import evaluate as evaluation
+from ucgr.training import evaluate as evaluation
 from ucgr.crl import buffer as replay
 
 # Commanded goals kept for the curriculum pictures (per evaluation interval).

@@ -11,8 +11,8 @@ import time
 from pathlib import Path
 
 from ucgr.errors import ConfigError
-from ucgr.launch.cell import run_cell_here
-from ucgr.launch.progress import Board, wait_for
+from ucgr.sweep.launch.cell import run_cell_here
+from ucgr.sweep.launch.progress import Board, wait_for
 
 
 def _import_submitit():

@@ -1,5 +1,5 @@
 """What is known of a task before it is built: its spec, the options a build takes, and the choices
-of those options. The ground floor under the registry (:mod:`ucgr.tasks`), the tasks themselves
+of those options. The ground floor under the registry (:mod:`ucgr.envs.registry`), the tasks themselves
 (:mod:`ucgr.envs`) and the settings (:mod:`ucgr.config`): it imports nothing of ucgr.
 
 Adding a task option: a field of :class:`TaskOptions` (and its check in ``tasks.check``), the

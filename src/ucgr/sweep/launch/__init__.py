@@ -2,7 +2,7 @@
 
 A launcher has ``check(out)`` (before anything is submitted: a refusal is one ConfigError line) and
 ``run(todo, out, finished, status, echo)``: it trains each ``(cell, resume)`` of ``todo`` into
-``out/<cell>/`` and calls ``finished(i, cell, outcome)`` as each ends. The sweep (``ucgr.sweep``)
+``out/<cell>/`` and calls ``finished(i, cell, outcome)`` as each ends. The sweep (``ucgr.sweep.plan``)
 owns the plan, the skip/resume rules and ``sweep.json`` / ``status.json`` / ``done.json``, so every
 launcher leaves the same folder behind.
 """
@@ -20,16 +20,16 @@ def make(name: str, **options):
         raise ConfigError(f"unknown launcher '{name}'{closest(name, LAUNCHERS)}; one of {', '.join(LAUNCHERS)}")
     fast, progress = options.get("fast", False), options.get("progress", True)
     if name == "local":
-        from ucgr.launch.local import Local
+        from ucgr.sweep.launch.local import Local
 
         return Local(jobs=options.get("jobs") or 1, fast=fast, progress=progress)
     if name == "ray":
-        from ucgr.launch.ray_cluster import Ray
+        from ucgr.sweep.launch.ray_cluster import Ray
 
         return Ray(address=options.get("address"), cell_cpus=options.get("cell_cpus") or 1,
                    cell_gpus=options.get("cell_gpus") or 0, retries=options.get("retries", 3), fast=fast,
                    progress=progress, num_cpus=options.get("num_cpus"))
-    from ucgr.launch.slurm import Slurm
+    from ucgr.sweep.launch.slurm import Slurm
 
     return Slurm(partition=options.get("slurm_partition"), time_min=options.get("slurm_time") or 24 * 60,
                  cell_gpus=int(options.get("cell_gpus") or 0), cell_cpus=int(options.get("cell_cpus") or 1),

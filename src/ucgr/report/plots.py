@@ -1,7 +1,7 @@
 """After-the-fact pictures of finished runs: training curves and the paper's figures and tables.
 
-The live curriculum frames the runner draws are in :mod:`ucgr.frames`; run folders are read through
-:mod:`ucgr.rundir`.
+The live curriculum frames the runner draws are in :mod:`ucgr.report.frames`; run folders are read through
+:mod:`ucgr.runs.files`.
 """
 
 from __future__ import annotations
@@ -15,7 +15,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from ucgr.config import METHODS  # noqa: E402
-from ucgr import rundir, stats  # noqa: E402
+from ucgr.runs import files as rundir  # noqa: E402
+from ucgr.report import stats
 
 
 def training_curves(rows: list[dict], path: Path, title: str = ""):
@@ -63,7 +64,7 @@ def _concerns(key: str, method: str) -> bool:
 
 
 def _distance_unit(env: str) -> str:
-    from ucgr import tasks
+    from ucgr.envs import registry as tasks
 
     return tasks.distance_unit(env)
 
@@ -89,7 +90,7 @@ class CellRun:
     def same_sets(self) -> bool:
         """Whether the easy and hard sets are one set (Navix): the task's spec says so, or (a task this
         build does not know) the metrics themselves."""
-        from ucgr import tasks
+        from ucgr.envs import registry as tasks
 
         if tasks.known(self.env):
             return tasks.same_eval_sets(self.env)
@@ -144,7 +145,7 @@ def find_runs(paths) -> list[CellRun]:
 
 def _task_rank() -> dict:
     """Each built-in task's place in the paper's order (the suites' task lists, in turn)."""
-    from ucgr import suites
+    from ucgr.sweep import suites
 
     names = [t for su in suites.SUITES.values() for t in su.tasks]
     return {t: i for i, t in enumerate(dict.fromkeys(names))}
@@ -278,7 +279,7 @@ def save_figure(fig, stem: Path) -> list[Path]:
 
 def final_table(runs: list[CellRun], eval_set: str | None = None) -> list[dict]:
     """Each cell's final metrics (its last evaluation) per evaluation set: mean ± std over seeds, and
-    for success the IQM and mean with 95% bootstrap intervals and each seed's value (``ucgr.stats``)."""
+    for success the IQM and mean with 95% bootstrap intervals and each seed's value (``ucgr.report.stats``)."""
     out = []
     ps = {m: panels(runs, m, eval_set) for m in METRICS}
     for pi, p in enumerate(ps["success"]):

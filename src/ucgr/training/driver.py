@@ -1,5 +1,5 @@
 """Drive a compiled training run: checks, chunks, evaluations, progress and faults. Every file the run
-writes is its ``RunFolder``'s (``ucgr.runfolder``); the compiled pieces are the Trainer's.
+writes is its ``RunFolder``'s (``ucgr.runs.folder``); the compiled pieces are the Trainer's.
 
 The driver calls the Trainer's pure pieces, vmapped over seeds, chunk by chunk; between chunks it
 only updates the progress bar, and after each evaluation it appends one whole row per seed to the
@@ -21,10 +21,10 @@ from typing import Sequence
 import jax
 import numpy as np
 
-from ucgr import drive
+from ucgr.training import chunks as drive
 from ucgr.config import Config, ratio_text, validated
 from ucgr.errors import Interrupted
-from ucgr.runfolder import RunFolder
+from ucgr.runs.folder import RunFolder
 
 
 @dataclass
@@ -54,7 +54,7 @@ def run(cfg: Config, seeds: Sequence[int] | None = None, progress: bool = True,
     there and raises Interrupted; a second one stops it at once (KeyboardInterrupt, no checkpoint). A
     full disk raises DiskFull.
     """
-    from ucgr import checkpoint as ckpt
+    from ucgr.runs import checkpoint as ckpt
 
     # The signals only set a flag, checked at safe points: an exception raised by a signal handler can
     # land anywhere, even in a garbage-collection callback of JAX's, which swallows it.
@@ -65,10 +65,11 @@ def run(cfg: Config, seeds: Sequence[int] | None = None, progress: bool = True,
 def _run(cfg, seeds, progress, run_dir, resume, stop) -> RunResult:
     from tqdm.auto import tqdm
 
-    from ucgr import checkpoint as ckpt
-    from ucgr import loggers, parallel
-    from ucgr.evaluate import first_found
-    from ucgr.loop import make_train
+    from ucgr.runs import checkpoint as ckpt
+    from ucgr.runs import loggers
+    from ucgr.training import placement as parallel
+    from ucgr.training.evaluate import first_found
+    from ucgr.training.trainer import make_train
 
     cfg = validated(cfg)
     seeds = list(seeds) if seeds is not None else [cfg.seed]

@@ -7,7 +7,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from ucgr.rundir import read_metrics
+from ucgr.runs.files import read_metrics
 
 
 def cell_line(d: Path, steps_total: int, sets) -> tuple[str, int]:

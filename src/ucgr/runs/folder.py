@@ -17,9 +17,9 @@ import shutil
 from pathlib import Path
 from typing import Any, NamedTuple
 
-from ucgr import checkpoint as ckpt
+from ucgr.runs import checkpoint as ckpt
 from ucgr.errors import ConfigError, DiskFull, Interrupted, NonFiniteError, StopRequested
-from ucgr.rundir import MetricsWriter, save_config
+from ucgr.runs.files import MetricsWriter, save_config
 
 _NO_SPACE = (_errno.ENOSPC, _errno.EDQUOT)
 
@@ -190,7 +190,7 @@ class RunFolder:
             ckpt.save(self.ckdir, carry, evaluation, 0, self.keep)
         frame = None
         if trainer.task.layout is not None:
-            from ucgr.frames import curriculum_frame
+            from ucgr.report.frames import curriculum_frame
 
             frames = self.path / "curriculum"
             self.writing = Write(f"the curriculum frame of evaluation {evaluation}", frames)

@@ -1,4 +1,4 @@
-"""The driver's arithmetic, checks and chunk loop, apart from the driver (``ucgr.runner``): how an
+"""The driver's arithmetic, checks and chunk loop, apart from the driver (``ucgr.training.driver``): how an
 evaluation interval splits into chunks and runs through them, whether the training state fits this
 machine, whether a checkpoint sits where its name says, and the training rate. Nothing here touches
 a file: what a stop or a fault leaves is the run folder's."""

@@ -2,7 +2,7 @@
 
 A claim is a list of comparisons "X beats Y" on one panel (task, goal space, evaluation set) at
 final success. Each is judged by the probability of improvement P(X > Y) and its 95% bootstrap
-interval over the seeds of the two cells (``ucgr.stats``): *reproduced* where the interval lies
+interval over the seeds of the two cells (``ucgr.report.stats``): *reproduced* where the interval lies
 above 0.5, *contradicted* below, else *not separated*. A claim is reproduced where every one of its
 comparisons is, contradicted where any is, else not separated (so also wherever a cell has fewer
 than ``stats.MIN_SEEDS`` seeds). Only runs at today's defaults for
@@ -15,7 +15,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ucgr import rundir, stats
+from ucgr.runs import files as rundir
+
+from ucgr.report import stats
+from ucgr.envs.navix.registry import MAIN_TASKS
 
 NAVIX_SET = "easy=hard"
 HARDEST = "pointmaze-hardest"
@@ -45,7 +48,7 @@ CLAIMS = [
 ]
 # Not the paper's: does MinLSE's choice of goal beat a uniform achieved goal (the control)?
 CONTROL = [(t, "substate", NAVIX_SET, "ucgr", "achieved") for t in
-           ("navix-empty", "navix-fourrooms", "navix-doorkey", "navix-keycorridor-s3r2", "navix-keycorridor-s3r3")] + \
+           MAIN_TASKS] + \
           [(HARDEST, "substate", es, "ucgr", "achieved") for es in ("easy", "hard")]
 
 
@@ -53,7 +56,8 @@ def off_defaults(cell: Path) -> dict:
     """The settings a run folder trained with that differ from today's defaults for its task and
     method: {name: (run's, today's)}, both resolved (``rundir.effective_settings``); settings that say
     how a run is measured, and another method's own settings, are ignored."""
-    from ucgr import config, tasks
+    from ucgr import config
+    from ucgr.envs import registry as tasks
 
     mine = rundir.effective_settings(rundir.read_config(cell))
     env, method = mine["env"], mine["method"]
@@ -69,7 +73,7 @@ def finals(folders, defaults_only: bool = True) -> dict:
     """{(task, goal, evaluation set, method): {"values", "steps", "seeds"}}: each seed's final success
     from the run folders (pooled over disjoint seeds), at today's defaults unless told otherwise.
     crl is its cell trained on the set it is compared on."""
-    from ucgr import plots
+    from ucgr.report import plots
 
     runs = plots.find_runs(folders)
     if defaults_only:
@@ -167,7 +171,7 @@ def correlation_table(folders) -> str:
     """What a curriculum's score tracks, at the last evaluation: the rank correlation of its
     candidates' scores with their cells' visits and with their shortest-path distance from the start,
     mean [min, max] over seeds, per task and configuration (ucgr, its start rows, mega)."""
-    from ucgr import plots
+    from ucgr.report import plots
 
     md = ["| task | method | settings | seeds | score vs visits | score vs distance from the start |",
           "|---|---|---|---|---|---|"]

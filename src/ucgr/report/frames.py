@@ -1,6 +1,6 @@
 """Live curriculum frames: one picture per evaluation of a running Trainer (maze, achieved goals,
 commanded goals, the strategy's score and its frontier panel), drawn by the runner; and the GIF of
-a finished run's frames (``ucgr curriculum``). The after-the-fact figures are in :mod:`ucgr.plots`."""
+a finished run's frames (``ucgr curriculum``). The after-the-fact figures are in :mod:`ucgr.report.plots`."""
 
 from __future__ import annotations
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, NamedTuple
 
-from ucgr import checkpoint as ckpt
+from ucgr.runs import checkpoint as ckpt
 from ucgr.errors import ConfigError
 
 
@@ -21,8 +21,8 @@ class OpenRun(NamedTuple):
 def open_run(run_dir) -> OpenRun:
     """A finished or interrupted run from its folder: its Trainer and newest checkpoint (``ucgr
     render``, the benchmark scripts and tests read runs through this)."""
-    from ucgr.sizing import carry_shapes
-    from ucgr.rundir import read_run, saved_config
+    from ucgr.sweep.sizing import carry_shapes
+    from ucgr.runs.files import read_run, saved_config
 
     run_dir = Path(run_dir)
     got = read_run(run_dir)

@@ -1,4 +1,4 @@
-"""The task registry: one :class:`~ucgr.taskspec.TaskSpec` per task.
+"""The task registry: one :class:`~ucgr.envs.spec.TaskSpec` per task.
 
 Everything the rest of ucgr needs to know about a task without building it lives in its spec: its
 family, goal spaces, whether its actions are discrete, its default episode length, whether its easy
@@ -13,18 +13,18 @@ when it is called).
 
 from __future__ import annotations
 
-import importlib
 import os
 from typing import Callable, Optional
 
+from ucgr.envs import catalogue
+from ucgr.envs.deps import check_family
 from ucgr.errors import ConfigError, closest
-from ucgr.taskspec import (ANT_PIPELINES, GOAL_SPACES, NAVIX_GOAL_INPUTS, NAVIX_GOALS, NAVIX_OBS,  # noqa: F401
+from ucgr.envs.spec import (ANT_PIPELINES, GOAL_SPACES, NAVIX_GOAL_INPUTS, NAVIX_GOALS, NAVIX_OBS,  # noqa: F401
                            TaskOptions, TaskSpec)                                             # (the choices)
 
 _REGISTRY: dict[str, TaskSpec] = {}
 _LOADERS: list[Callable[[], None]] = []     # families registered on first look-up (their names need a module)
 _BUILTIN: list = []                         # [True] once the catalogue is registered
-CATALOGUE = "ucgr.envs.catalogue"           # the module whose builtin() lists the built-in tasks
 
 
 def _builtin():
@@ -33,8 +33,6 @@ def _builtin():
     if _BUILTIN:
         return
     _BUILTIN.append(True)
-    # The catalogue is named, not imported: it sits beside the tasks it builds, above this registry.
-    catalogue = importlib.import_module(CATALOGUE)
     for spec in catalogue.builtin():
         _REGISTRY.setdefault(spec.name, spec)
     _LOADERS.append(lambda: [register(s) for s in catalogue.navix_sizes(_REGISTRY)])
@@ -153,8 +151,6 @@ def check(env: str, goal: str, options: Optional[TaskOptions] = None, sa_encoder
         if value != default and (spec.family != "navix" or goal != "substate"):
             raise ConfigError(f"{flag} {value} is only for Navix sub-state goals (got {env}, goal {goal})")
     if spec.packages_family:
-        from ucgr.deps import check_family
-
         check_family(spec.packages_family)
     if not spec.discrete:
         for flag, used in (("--sa-encoder heads", sa_encoder == "heads"),

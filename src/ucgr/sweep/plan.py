@@ -1,8 +1,8 @@
 """Grids of runs: tasks × goal spaces × methods × settings, each cell's seeds vmapped together.
 
 ``expand`` turns a grid into cells under the fairness rules; ``run_sweep`` trains the cells with a
-launcher (``ucgr.launch``: here one after another or in ``jobs`` worker processes, a Ray cluster, a
-SLURM job array), each with ``ucgr.runner.run`` (all its seeds in one compiled program), into
+launcher (``ucgr.sweep.launch``: here one after another or in ``jobs`` worker processes, a Ray cluster, a
+SLURM job array), each with ``ucgr.training.driver.run`` (all its seeds in one compiled program), into
 ``OUT/<cell>/`` with the same files as ``ucgr train``.
 
 A cell is finished when its ``done.json`` exists: the sweep writes it after ``run`` has returned (and
@@ -25,9 +25,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Sequence
 
-from ucgr.cache import fast_compile_vars
-from ucgr.launch.cell import DONE, cell_state, environ
-from ucgr import rundir, tasks
+from ucgr.training.cache import fast_compile_vars
+from ucgr.sweep.launch.cell import DONE, cell_state, environ
+from ucgr.runs import files as rundir
+from ucgr.envs import registry as tasks
 from ucgr.config import Config, EVAL_SETS, SETTINGS, from_dict, validate
 from ucgr.errors import ConfigError, DiskFull, SweepFailed, closest
 
@@ -128,7 +129,7 @@ def expand(tasks: Sequence[str], methods: Sequence[str], goals: Sequence[str] = 
 def suite_cells(suite: str, scale: str, *, tasks=None, methods=None, goals=None, seeds: int | None = None,
                 overrides: dict | None = None, grid: dict | None = None, check: bool = True, seed0: int = 0):
     """The cells of a named suite at a scale (optionally restricted to some of its tasks, methods, goals)."""
-    from ucgr import suites
+    from ucgr.sweep import suites
 
     s = suites.get(suite)
     if scale not in suites.SCALES:
@@ -183,10 +184,10 @@ class Status:
 
 def run_sweep(cells: list[Cell], out: str | os.PathLike, *, jobs: int = 1, fast: bool = False,
               progress: bool = True, echo: Callable[[str], None] = print, launcher=None) -> dict:
-    """Train every cell not yet finished, with ``launcher`` (``ucgr.launch``; default: local, ``jobs``
+    """Train every cell not yet finished, with ``launcher`` (``ucgr.sweep.launch``; default: local, ``jobs``
     at once). Returns ``{cell name: outcome}``; raises SweepFailed at the end if any cell failed (after
     all the others ran)."""
-    from ucgr import launch
+    from ucgr.sweep import launch
 
     launcher = launcher or launch.make("local", jobs=jobs, fast=fast, progress=progress)
     # XLA reads its flags when a process starts JAX: worker processes start with the quick-compile
@@ -199,7 +200,7 @@ def run_sweep(cells: list[Cell], out: str | os.PathLike, *, jobs: int = 1, fast:
 
 
 def _run_sweep(cells, out, launcher, echo) -> dict:
-    from ucgr.runfolder import writable_dir
+    from ucgr.runs.folder import writable_dir
 
     out = writable_dir(out, "sweep folder")
     launcher.check(out)   # before anything is written or submitted
