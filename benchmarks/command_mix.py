@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from ucgr.runs import files as rundir
-from ucgr.runs.load import open_run
+from ucgr.training.restore import open_run
 
 
 def mix(run_dir: Path) -> list[dict]:

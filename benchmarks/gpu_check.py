@@ -13,6 +13,7 @@ import time
 import jax
 
 from ucgr.sweep import sizing
+from ucgr.training import restore
 from ucgr.training.chunks import seed_keys
 from ucgr.sweep import plan as sw
 
@@ -22,7 +23,7 @@ CELLS = (("navix", "navix-doorkey"), ("antmaze-substate", "antmaze-u"))
 def check(suite: str, env: str, scale: str, rounds: int) -> dict:
     c = sw.suite_cells(suite, scale, tasks=[env], methods=["ucgr"])[0][0]
     size = sizing.cell_size(c.cfg, c.seeds)
-    trainer, like = sizing.carry_shapes(c.cfg, c.seeds)
+    trainer, like = restore.carry_shapes(c.cfg, c.seeds)
     pieces = trainer.compiled()
     keys = seed_keys(c.seeds)
     t0 = time.perf_counter()

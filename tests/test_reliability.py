@@ -372,12 +372,10 @@ def test_disk_full_at_a_metrics_row_keeps_only_whole_rows(reference, tmp_path, m
 def _poison_critic_at(monkeypatch, evaluation: int):
     """Every trainer made from now on turns the critic's parameters into NaN at the start of the first
     chunk of evaluation interval ``evaluation`` (1-based), inside the compiled program."""
-    import importlib
-
     import jax
     import jax.numpy as jnp
 
-    train = importlib.import_module("ucgr.training.trainer")
+    from ucgr.training import trainer as train
     real_make = train.make_train
 
     def make_train(cfg, *args):

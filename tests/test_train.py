@@ -80,7 +80,7 @@ def test_runner_writes_run_directory(tiny_cfg, tmp_path):
     assert saved["resolved"]["eval_policy"] == "greedy" and saved["eval_policy"] is None
     assert json.loads((d / "summary.json").read_text())["env_steps_per_update"] == steps_per_update
     assert len(list((d / "curriculum").glob("eval_*.png"))) == tiny_cfg.num_evals
-    from ucgr.report.frames import curriculum_gif
+    from ucgr.runs.frames import curriculum_gif
 
     assert curriculum_gif(d).is_file()
     # params.msgpack reloads into a fresh learner state: the trained networks, not the fresh ones

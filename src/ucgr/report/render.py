@@ -27,7 +27,7 @@ class _Frame(NamedTuple):
 
 def load_run(run_dir: Path):
     """(trainer, carry of seed 0) restored from the newest checkpoint of ``run_dir``."""
-    from ucgr.runs.load import open_run
+    from ucgr.training.restore import open_run
 
     run = open_run(run_dir)
     return run.trainer, jax.tree.map(lambda x: x[0], run.carry)
@@ -76,7 +76,7 @@ def trajectories_png(task, obs, goals, success, labels, path: Path, title: str =
     """Top-down x-y paths (obs (T, N, >=2)) over the maze, one colour per episode."""
     import matplotlib.pyplot as plt
 
-    from ucgr.report.frames import _draw_walls
+    from ucgr.runs.frames import _draw_walls
 
     lay, size = task.layout, task.cell_size
     fig, ax = plt.subplots(figsize=(3.5 + 0.7 * lay.width, 1.0 + 0.7 * lay.height), dpi=100)

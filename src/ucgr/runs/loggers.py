@@ -17,9 +17,11 @@ import json
 import os
 from pathlib import Path
 
+from importlib.util import find_spec
+
+from ucgr.config import LOGGERS  # noqa: F401  (the choices, with the other settings)
 from ucgr.errors import ConfigError
 
-LOGGERS = ("none", "tensorboard", "wandb")
 _PACKAGE = {"tensorboard": "tensorboardX", "wandb": "wandb"}
 # Row fields that are not curves (the rest with a '/' and the throughput are).
 _NOT_SCALARS = ("seed", "eval", "env_steps")
@@ -28,10 +30,8 @@ _NOT_SCALARS = ("seed", "eval", "env_steps")
 def check(kind: str) -> None:
     """A one-line ConfigError, before compiling, where the logger's package is missing."""
     if kind in _PACKAGE:
-        try:
-            __import__(_PACKAGE[kind])
-        except ImportError:
-            raise ConfigError(f"--log {kind} needs {_PACKAGE[kind]}: pip install -c requirements.lock -e '.[log]'") from None
+        if find_spec(_PACKAGE[kind]) is None:
+            raise ConfigError(f"--log {kind} needs {_PACKAGE[kind]}: pip install -c requirements.lock -e '.[log]'")
 
 
 def _scalars(row):

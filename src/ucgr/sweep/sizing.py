@@ -21,20 +21,11 @@ class CellSize(NamedTuple):
         return self.checkpoint * (self.keep + 1)
 
 
-def carry_shapes(cfg, seeds):
-    """The cell's Trainer and its carry as ShapeDtypeStructs (every seed)."""
-    import jax
-
-    from ucgr.training.chunks import seed_keys
-    from ucgr.training.trainer import make_train
-
-    trainer = make_train(cfg)
-    return trainer, jax.eval_shape(trainer.compiled().fresh, seed_keys(seeds))   # nothing compiled or allocated
-
-
 def cell_size(cfg, seeds) -> CellSize:
+    # JAX, off the path of planning a sweep (``ucgr sweep`` without --dry-run sizes nothing)
     from ucgr.runs import checkpoint as ckpt
     from ucgr.training.chunks import state_bytes
+    from ucgr.training.restore import carry_shapes
 
     trainer, like = carry_shapes(cfg, seeds)
     filled = (trainer.cfg.prefill_rounds + trainer.total_rounds) * trainer.cfg.unroll_length

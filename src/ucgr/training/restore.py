@@ -1,13 +1,19 @@
-"""A finished or interrupted run opened from its folder for reading: its Trainer and newest checkpoint
-(``ucgr render``, the benchmark scripts and tests read runs through ``open_run``)."""
+"""A run's Trainer and carry rebuilt from its settings: their shapes (to size a cell or restore a
+checkpoint) and a finished or interrupted run opened from its folder (``ucgr render``, the
+benchmark scripts and tests read runs through ``open_run``)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 from typing import Any, NamedTuple
 
-from ucgr.runs import checkpoint as ckpt
+import jax
+
 from ucgr.errors import ConfigError
+from ucgr.runs import checkpoint as ckpt
+from ucgr.runs.files import read_run, saved_config
+from ucgr.training.chunks import seed_keys
+from ucgr.training.trainer import make_train
 
 
 class OpenRun(NamedTuple):
@@ -18,12 +24,15 @@ class OpenRun(NamedTuple):
     checkpoint: Path
 
 
+def carry_shapes(cfg, seeds):
+    """The cell's Trainer and its carry as ShapeDtypeStructs (every seed)."""
+    trainer = make_train(cfg)
+    return trainer, jax.eval_shape(trainer.compiled().fresh, seed_keys(seeds))   # nothing compiled or allocated
+
+
 def open_run(run_dir) -> OpenRun:
     """A finished or interrupted run from its folder: its Trainer and newest checkpoint (``ucgr
     render``, the benchmark scripts and tests read runs through this)."""
-    from ucgr.sweep.sizing import carry_shapes
-    from ucgr.runs.files import read_run, saved_config
-
     run_dir = Path(run_dir)
     got = read_run(run_dir)
     if got is None:
