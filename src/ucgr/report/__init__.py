@@ -1,0 +1,1 @@
+"""Reports: statistics over seeds, the paper's claims as verdicts, tables, figures and renders."""
