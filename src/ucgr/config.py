@@ -14,7 +14,6 @@ from dataclasses import dataclass, field, fields
 from typing import Any, Optional
 
 from ucgr.envs import registry as _tasks
-from ucgr.runs.loggers import LOGGERS
 from ucgr.errors import ConfigError, closest
 from ucgr.envs.spec import (ANT_PIPELINES, GOAL_SPACES, NAVIX_GOAL_INPUTS, NAVIX_GOALS,  # noqa: F401  (the
                            NAVIX_OBS, TaskOptions)                                     # tasks' choices)
@@ -26,6 +25,7 @@ UCGR_CANDIDATES = ("batch", "buffer")
 UCGR_ROWS = ("batch", "start")
 SA_ENCODERS = ("concat", "heads")
 ON_REACH = ("stay", "explore", "next")
+LOGGERS = ("none", "tensorboard", "wandb")   # --log: live views beside the metrics files (ucgr.runs.loggers)
 
 
 def _s(default, help, *, lo=None, hi=None, lo_open=False, choices=None, cli=True):
