@@ -196,7 +196,7 @@ def envs():
 @click.option("--out", type=click.Path(dir_okay=False), default=None, help="GIF path (default RUN_DIR/curriculum.gif)")
 def curriculum(run_dir, fps, out):
     """Assemble a run's curriculum frames into one animated GIF."""
-    from ucgr.report.frames import curriculum_gif
+    from ucgr.runs.frames import curriculum_gif
 
     try:
         path = curriculum_gif(Path(run_dir), out, fps)

@@ -1,6 +1,6 @@
 """After-the-fact pictures of finished runs: training curves and the paper's figures and tables.
 
-The live curriculum frames the runner draws are in :mod:`ucgr.report.frames`; run folders are read through
+The live curriculum frames the runner draws are in :mod:`ucgr.runs.frames`; run folders are read through
 :mod:`ucgr.runs.files`.
 """
 

@@ -190,7 +190,7 @@ class RunFolder:
             ckpt.save(self.ckdir, carry, evaluation, 0, self.keep)
         frame = None
         if trainer.task.layout is not None:
-            from ucgr.report.frames import curriculum_frame
+            from ucgr.runs.frames import curriculum_frame
 
             frames = self.path / "curriculum"
             self.writing = Write(f"the curriculum frame of evaluation {evaluation}", frames)
