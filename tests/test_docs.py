@@ -122,7 +122,7 @@ def test_the_readme_summary_shows_only_runs_at_todays_defaults(tmp_path):
     import shutil
 
     mod = _frontier_table()
-    src = ROOT / "docs" / "figures" / "pointmaze-hardest-now"
+    src = ROOT / "docs" / "figures" / "pointmaze-hardest-substate"
     for name in ("ucgr", "mega"):
         shutil.copytree(src / f"pointmaze-hardest__substate__{name}", tmp_path / name)
     from ucgr.report import verdicts
@@ -155,7 +155,7 @@ def test_the_claims_table_keeps_budgets_apart_and_joins_near_equal_ones(tmp_path
         w.writerow(head)
         for m, steps, v in rows:
             w.writerow(["antmaze-u", "substate", "easy", m, "", 1, steps, f"antmaze-u-{m}", v])
-    lines = mod.final_table([f]).splitlines()[2:]
+    lines = mod.final_csv_table([f]).splitlines()[2:]
     assert [ln.split("|")[3].strip() for ln in lines] == ["991,232", "4,943,872–4,984,832"]
     assert [c.strip() for c in lines[1].split("|")[5:7]] == ["0.20", "0.30"]
 

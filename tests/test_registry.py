@@ -42,6 +42,7 @@ def tiny_task():
 
 def test_a_registered_task_is_listed_validated_trained_swept_and_plotted(tiny_task, tiny_cfg, tmp_path, capsys):
     from ucgr.report import plots
+    from ucgr.report.cells import find_runs
 
     # `ucgr envs` lists it from its spec
     from ucgr.sweep import plan as sweep
@@ -70,7 +71,7 @@ def test_a_registered_task_is_listed_validated_trained_swept_and_plotted(tiny_ta
         "pointmaze-tiny__substate__crl-easy": ("easy",), "pointmaze-tiny__substate__crl-hard": ("hard",),
         "pointmaze-tiny__substate__ucgr": ("easy", "hard")}
     # the figures read the run back and ask the spec for the distance unit
-    (run,) = plots.find_runs([tmp_path / "run"])
+    (run,) = find_runs([tmp_path / "run"])
     assert run.env == "pointmaze-tiny" and run.eval_sets == ("easy",) and not run.same_sets
     assert plots._distance_unit("pointmaze-tiny") == "maze cells"
     fig, ps = plots.draw_figure([run], "distance")

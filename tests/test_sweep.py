@@ -222,7 +222,8 @@ def _fake_run(root, name, method, desired, seeds, steps, rng, env="pointmaze-u",
 
 def test_plot_mean_and_std_match_numpy(tmp_path):
     from ucgr.report import stats
-    from ucgr.report.plots import draw_figure, find_runs, report
+    from ucgr.report.cells import find_runs
+    from ucgr.report.plots import draw_figure, report
 
     rng = np.random.default_rng(0)
     seeds, steps = [0, 1, 2], [1000, 2000, 3000, 4000]
@@ -298,7 +299,8 @@ SMOKE_PARTS = {"pointmaze": ["pointmaze-u"], "navix": ["navix-empty"]}   # the c
 def _smoke_suite(tmp_path, suite, envs, capsys):
     import time
 
-    from ucgr.report.plots import draw_figure, find_runs
+    from ucgr.report.cells import find_runs
+    from ucgr.report.plots import draw_figure
 
     out = tmp_path / suite
     t0 = time.perf_counter()
@@ -336,7 +338,7 @@ def test_smoke_suite_runs_and_draws_its_figure(tmp_path, suite, capsys):
 def test_a_method_setting_is_a_variant_only_among_that_methods_runs(tmp_path):
     """A crl run made when MEGA's default differed is not labelled by MEGA's setting; two MEGA runs
     that differ in it are."""
-    from ucgr.report.plots import find_runs, panels
+    from ucgr.report.cells import find_runs, panels
 
     rng = np.random.default_rng(0)
     _fake_run(tmp_path, "c", "crl", "easy", [0], [1000], rng, mega_kde_samples=10_000)
@@ -350,7 +352,7 @@ def test_a_method_setting_is_a_variant_only_among_that_methods_runs(tmp_path):
 def test_how_a_run_was_evaluated_is_not_a_variant(tmp_path):
     """Runs that differ only in how they were measured (evaluations, episodes per evaluation) are one
     configuration in a figure; a setting that changes training still tells two apart."""
-    from ucgr.report.plots import find_runs, panels
+    from ucgr.report.cells import find_runs, panels
 
     rng = np.random.default_rng(0)
     _fake_run(tmp_path, "a", "mega", "easy", [0], [1000], rng, num_evals=10, eval_episodes=32)
@@ -363,7 +365,7 @@ def test_how_a_run_was_evaluated_is_not_a_variant(tmp_path):
 def test_a_setting_left_unset_is_the_variant_of_the_value_it_resolved_to(tmp_path):
     """Unset (the task's default) and set to the same value are one variant; an unset setting takes
     the value the run's own ``resolved`` block records; the block itself is not a setting."""
-    from ucgr.report.plots import find_runs, panels
+    from ucgr.report.cells import find_runs, panels
 
     rng = np.random.default_rng(0)
     _fake_run(tmp_path, "a", "ucgr", "easy", [0], [1000], rng)                      # on_reach unset: stay

@@ -221,7 +221,8 @@ def plot(dirs, metrics, eval_set, out, title):
     OUT/<metric>.png and .pdf and OUT/final.md and .csv (each cell's final metrics, mean ± std over
     seeds). A single run directory also gets its three training curves in DIR/curves.png, as before.
     """
-    from ucgr.report.plots import find_runs, report, training_curves
+    from ucgr.report.cells import find_runs
+    from ucgr.report.plots import report, training_curves
 
     for d in dirs:
         if not Path(d).is_dir():

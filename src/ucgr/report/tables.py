@@ -1,8 +1,8 @@
 """The docs' tables from committed run folders (metrics.csv, config.json): ``ucgr table``.
 
-    ucgr table docs/figures/frontier-doorkey docs/figures/frontier-critic ...   # a row per run folder
-    ucgr table docs/figures/navix-cpu-next/navix-doorkey__substate__ucgr        # one run
-    ucgr table --collect sweeps/onreach-doorkey docs/figures/frontier-doorkey  # a sweep's small files
+    ucgr table docs/figures/navix-doorkey-onreach-stagger docs/figures/navix-critic-forward-gamma099 ...   # a row per run folder
+    ucgr table docs/figures/navix-cpu-onreach-next/navix-doorkey__substate__ucgr   # one run
+    ucgr table --collect sweeps/onreach-doorkey docs/figures/navix-doorkey-onreach-stagger   # a sweep's small files
     ucgr table --update docs/results.md     # every marked table of a page regenerated
     ucgr table --final docs/figures/pointmaze-u/final.csv ...   # ucgr plot's final.csv files, a row per task
     ucgr table --summary DIR ...   # the README's table (IQM and interval per method, ucgr.report.verdicts)
@@ -22,13 +22,19 @@ from __future__ import annotations
 
 import csv
 import json
+import re
+import shutil
+from dataclasses import fields
 from pathlib import Path
 
 import numpy as np
 
+from ucgr.config import Config
+from ucgr.report import verdicts
 from ucgr.runs import files as rundir
 
-SETTINGS = ("on_reach", "stagger", "infonce", "gamma", "mega_q_adaptive", "ucgr_subset", "ucgr_candidates",
+# The settings a row of ``table`` may show as a column (only those that differ between its rows).
+SETTING_COLUMNS = ("on_reach", "stagger", "infonce", "gamma", "mega_q_adaptive", "ucgr_subset", "ucgr_candidates",
             "updates_per_round", "navix_goal", "navix_goal_input")
 
 
@@ -59,7 +65,7 @@ def cell_line(cell: Path, threshold: float = 0.5) -> dict:
     out = {"task": settings["env"].replace("navix-", ""), "method": method}
 
     resolved = rundir.effective_settings({**settings, "resolved": cfg.get("resolved")})
-    for k in SETTINGS:
+    for k in SETTING_COLUMNS:
         # A strategy's own setting is blank on the other methods' rows (it does not act there).
         own = k.split("_")[0]
         out[k] = None if own in ("ucgr", "mega") and own != settings["method"] else resolved.get(k)
@@ -88,13 +94,13 @@ def table(folders) -> str:
         return ""
     # settings every row shares are left out
     keys = [k for k in lines[0]
-            if k not in SETTINGS or len({str(line[k]) for line in lines if line[k] is not None}) > 1]
+            if k not in SETTING_COLUMNS or len({str(line[k]) for line in lines if line[k] is not None}) > 1]
     md = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
     md += ["| " + " | ".join("—" if line[k] is None else str(line[k]) for k in keys) + " |" for line in lines]
     return "\n".join(md)
 
 
-def final_table(files) -> str:
+def final_csv_table(files) -> str:
     """One row per task and goal space of ``ucgr plot``'s final.csv files: each method's final success
     (mean over seeds) on the easy / hard set; crl is its cell trained on that set."""
     rows = []
@@ -136,12 +142,10 @@ def final_table(files) -> str:
 def _make(args, root=Path(".")):
     """The table a marker's arguments name."""
     if args and args[0] == "--final":
-        return final_table([root / a for a in args[1:]])
+        return final_csv_table([root / a for a in args[1:]])
     if args and args[0] == "--file":   # a committed benchmark's table, as its script wrote it
         return (root / args[1]).read_text().rstrip("\n")
     if args and args[0] in ("--summary", "--claims", "--corr"):
-        from ucgr.report import verdicts
-
         make = {"--summary": verdicts.summary_table, "--claims": verdicts.claims_table,
                 "--corr": verdicts.correlation_table}[args[0]]
         return make([root / a for a in args[1:]])
@@ -151,8 +155,6 @@ def _make(args, root=Path(".")):
 def collect(src, dst):
     """Copy each finished cell's small files (metrics, config, summary, last curriculum frame) from a
     sweep folder into ``dst`` (the data the docs' tables and figures are made from)."""
-    import shutil
-
     for done in sorted(Path(src).glob("*/summary.json")):
         cell = done.parent
         out = Path(dst) / cell.name
@@ -169,8 +171,6 @@ MARKED = r"(<!-- table: ucgr table ([^>]*?) -->\n)(.*?)(<!-- end table -->)"
 
 def update(page, root=Path(".")):
     """Regenerate every table of ``page`` between its marker comments (see tests/test_docs.py)."""
-    import re
-
     page = Path(page)
     text = re.sub(MARKED, lambda m: m.group(1) + _make(m.group(2).split(), root) + "\n" + m.group(4),
                   page.read_text(), flags=re.S)
@@ -180,10 +180,6 @@ def update(page, root=Path(".")):
 def settings_markdown() -> str:
     """The README's settings table, generated from the dataclass so the two cannot drift."""
     lines = ["| flag | default | meaning |", "|---|---|---|"]
-    from dataclasses import fields
-
-    from ucgr.config import Config
-
     for f in fields(Config):
         flag = "--" + f.name.replace("_", "-")
         d = f.default

@@ -1,12 +1,11 @@
 """The paper's claims as comparisons, and their verdicts drawn from run folders by code.
 
 A claim is a list of comparisons "X beats Y" on one panel (task, goal space, evaluation set) at
-final success. Each is judged by the probability of improvement P(X > Y) and its 95% bootstrap
-interval over the seeds of the two cells (``ucgr.report.stats``): *reproduced* where the interval lies
-above 0.5, *contradicted* below, else *not separated*. A claim is reproduced where every one of its
-comparisons is, contradicted where any is, else not separated (so also wherever a cell has fewer
-than ``stats.MIN_SEEDS`` seeds). Only runs at today's defaults for
-their task and method count (``off_defaults``); runs of one configuration on disjoint seeds pool.
+final success. Each is judged by the probability of improvement P(X > Y), its 95% bootstrap interval
+over the seeds of the two cells and the one-sided Mann-Whitney permutation p-value, by the rule of
+``ucgr.report.stats.verdict``; a claim's verdict combines its comparisons' (``combine``, ``CLAIM_RULE``).
+Only runs at today's defaults for their task and method count (``off_defaults``); runs of one
+configuration on disjoint seeds pool.
 """
 
 from __future__ import annotations
@@ -15,10 +14,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ucgr.runs import files as rundir
-
-from ucgr.report import stats
+from ucgr import config
+from ucgr.envs import registry as tasks
 from ucgr.envs.navix.registry import MAIN_TASKS
+from ucgr.report import cells, stats
+from ucgr.runs import files as rundir
 
 NAVIX_SET = "easy=hard"
 HARDEST = "pointmaze-hardest"
@@ -56,9 +56,6 @@ def off_defaults(cell: Path) -> dict:
     """The settings a run folder trained with that differ from today's defaults for its task and
     method: {name: (run's, today's)}, both resolved (``rundir.effective_settings``); settings that say
     how a run is measured, and another method's own settings, are ignored."""
-    from ucgr import config
-    from ucgr.envs import registry as tasks
-
     mine = rundir.effective_settings(rundir.read_config(cell))
     env, method = mine["env"], mine["method"]
     today = config.resolve(config.Config(env=env, goal=mine["goal"], method=method),
@@ -73,17 +70,15 @@ def finals(folders, defaults_only: bool = True) -> dict:
     """{(task, goal, evaluation set, method): {"values", "steps", "seeds"}}: each seed's final success
     from the run folders (pooled over disjoint seeds), at today's defaults unless told otherwise.
     crl is its cell trained on the set it is compared on."""
-    from ucgr.report import plots
-
-    runs = plots.find_runs(folders)
+    runs = cells.find_runs(folders)
     if defaults_only:
         runs = [r for r in runs if not off_defaults(r.path)]
     out = {}
-    for row in plots.final_table(runs):
+    for row in cells.final_metrics(runs):
         key = (row["task"], row["goal"], row["eval_set"], row["method"])
         if key in out:
             raise ValueError(f"two runs at the defaults for {key}: {out[key]['run']} and {row['run']}")
-        out[key] = {"values": plots._values(row), "steps": int(row["env_steps"]), "seeds": int(row["seeds"]),
+        out[key] = {"values": cells.success_values(row), "steps": int(row["env_steps"]), "seeds": int(row["seeds"]),
                     "run": row["run"]}
     return out
 
@@ -102,13 +97,22 @@ def judge(data: dict, comparisons) -> list[dict]:
     return out
 
 
+CLAIM_RULE = ("a claim is *reproduced* where every one of its comparisons is, *mixed* where some are reproduced "
+              "and some contradicted, *contradicted* where one is and none is reproduced, "
+              f"*{stats.FEW}* where a comparison lacks seeds and none is contradicted, *not separated* otherwise")
+
+
 def combine(verdicts) -> str | None:
-    """A claim's verdict from its comparisons' (None: not measured)."""
+    """A claim's verdict from its comparisons' (None: not measured), as ``CLAIM_RULE`` says."""
     if any(v is None for v in verdicts):
         return None
+    if "reproduced" in verdicts and "contradicted" in verdicts:
+        return "mixed"
     if all(v == "reproduced" for v in verdicts):
         return "reproduced"
-    return "contradicted" if "contradicted" in verdicts else "not separated"
+    if "contradicted" in verdicts:
+        return "contradicted"
+    return stats.FEW if stats.FEW in verdicts else "not separated"
 
 
 def _steps(n: int) -> str:
@@ -116,10 +120,11 @@ def _steps(n: int) -> str:
 
 
 def claims_table(folders, claims=None) -> str:
-    """The claims' table: a row per comparison, the claim's verdict on its first row."""
+    """The claims' table: a row per comparison, the claim's verdict on its first row; under it, the
+    rules the verdicts follow."""
     data = finals(folders)
-    md = ["| claim | comparison | set | steps per seed | seeds (X, Y) | P(X > Y) [95% CI] | verdict |",
-          "|---|---|---|---|---|---|---|"]
+    md = ["| claim | comparison | set | steps per seed | seeds (X, Y) | P(X > Y) [95% CI] | p: X above Y / Y above X "
+          "| verdict |", "|---|---|---|---|---|---|---|---|"]
     for name, text, comps in (claims or CLAIMS + [("control", "MinLSE's choice ahead of a uniform achieved goal",
                                                     CONTROL)]):
         judged = judge(data, comps)
@@ -128,14 +133,18 @@ def claims_table(folders, claims=None) -> str:
             head = f"{name}: {text}" if i == 0 else ""
             task = j["task"].replace("navix-", "")
             if j["verdict"] is None:
-                cells = ["—", "—", "not measured"]
+                row = ["—", "—", "not measured", "—"]
             else:
-                why = f"fewer than {stats.MIN_SEEDS} seeds" if j["few"] else j["verdict"]
-                cells = [_steps(j["steps"]), f"{j['seeds'][0]}, {j['seeds'][1]}",
-                         f"{j['poi']:.2f} [{j['poi_lo']:.2f}, {j['poi_hi']:.2f}] ({why})"]
+                row = [_steps(j["steps"]), f"{j['seeds'][0]}, {j['seeds'][1]}",
+                       f"{j['poi']:.2f} {stats.interval(j['poi_lo'], j['poi_hi'], *j['n'])} ({j['verdict']})",
+                       stats.p_text(j)]
             es = "one" if j["eval_set"] == NAVIX_SET else j["eval_set"]
-            md.append(f"| {head} | {task}: {j['x']} > {j['y']} | {es} | " + " | ".join(cells) + " | "
+            md.append(f"| {head} | {task}: {j['x']} > {j['y']} | {es} | " + " | ".join(row) + " | "
                       + (f"**{verdict or 'not measured'}**" if i == 0 else "") + " |")
+    md += ["", f"P(X > Y): a seed of X against one of Y, ties half, with its 95% bootstrap interval "
+               f"({stats.REPS:,} resamples); p: the one-sided Mann–Whitney permutation p-values of X above Y and of "
+               f"Y above X (exact: every split of the pooled seeds; MC: {stats.PERMUTATIONS:,} seeded random splits). "
+               f"Rule: {stats.RULE}; {CLAIM_RULE}."]
     return "\n".join(md)
 
 
@@ -144,26 +153,27 @@ METHOD_COLUMNS = ("ucgr", "mega", "achieved", "crl")
 
 def summary_table(folders) -> str:
     """Final success per task (IQM and its 95% interval over seeds) of each method at today's
-    defaults; bold only where a method beats every other of its row with P(X > Y)'s interval above 0.5."""
+    defaults, "—" for the interval of a cell under ``stats.MIN_SEEDS`` seeds; bold only where a method
+    beats every other of its row (each comparison "reproduced" by ``stats.verdict``'s rule)."""
     data = finals(folders)
     rows = list(dict.fromkeys((t, g, es) for (t, g, es, _) in data))
     md = ["| task, set (steps per seed) | " + " | ".join(METHOD_COLUMNS) + " |", "|---|" + "---|" * len(METHOD_COLUMNS)]
     for task, goal, es in rows:
         here = {m: data[(task, goal, es, m)] for m in METHOD_COLUMNS if (task, goal, es, m) in data}
-        cells = []
+        row = []
         for m in METHOD_COLUMNS:
             if m not in here:
-                cells.append("—")
+                row.append("—")
                 continue
             v = here[m]["values"]
             lo, hi = stats.bootstrap_ci(v)
             others = [o for o in here if o != m]
             best = others and all(stats.comparison(v, here[o]["values"])["verdict"] == "reproduced" for o in others)
             iqm = f"{stats.iqm(v):.2f}"
-            cells.append(f"{'**' + iqm + '**' if best else iqm} [{lo:.2f}, {hi:.2f}] ({len(v)})")
+            row.append(f"{'**' + iqm + '**' if best else iqm} {stats.interval(lo, hi, len(v))} ({len(v)})")
         steps = {here[m]["steps"] for m in here}
         label = f"{task}" + (f", {goal}, {es}" if es != NAVIX_SET else "")
-        md.append(f"| {label} ({'/'.join(_steps(s) for s in sorted(steps))}) | " + " | ".join(cells) + " |")
+        md.append(f"| {label} ({'/'.join(_steps(s) for s in sorted(steps))}) | " + " | ".join(row) + " |")
     return "\n".join(md)
 
 
@@ -171,12 +181,10 @@ def correlation_table(folders) -> str:
     """What a curriculum's score tracks, at the last evaluation: the rank correlation of its
     candidates' scores with their cells' visits and with their shortest-path distance from the start,
     mean [min, max] over seeds, per task and configuration (ucgr, its start rows, mega)."""
-    from ucgr.report import plots
-
     md = ["| task | method | settings | seeds | score vs visits | score vs distance from the start |",
           "|---|---|---|---|---|---|"]
-    runs = [r for r in plots.find_runs(folders) if r.method in ("ucgr", "mega")]
-    runs.sort(key=lambda r: (plots._task_rank().get(r.env, 99), r.env, r.method))
+    runs = [r for r in cells.find_runs(folders) if r.method in ("ucgr", "mega")]
+    runs.sort(key=lambda r: (cells.task_rank().get(r.env, 99), r.env, r.method))
     for r in runs:
         last = max(row["eval"] for row in r.rows)
         fin = [row for row in r.rows if row["eval"] == last]

@@ -1,0 +1,206 @@
+"""The verdicts' statistics (ucgr.report.stats) against scipy and brute force, and the label rule as
+the tables print it (ucgr.report.verdicts, ucgr.report.cells)."""
+
+import inspect
+from itertools import combinations
+from math import comb
+
+import numpy as np
+import pytest
+from scipy import stats as sps
+
+from ucgr.report import cells, stats, verdicts
+
+
+def _brute_p(x, y, alternative="greater"):
+    """Every split of the pooled seeds into len(x) and len(y), U = #(x > y) + #(x = y) / 2."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    pooled, n = np.concatenate([x, y]), len(x)
+    u = stats.prob_improvement(x, y) * len(x) * len(y)
+    null = []
+    for pick in combinations(range(len(pooled)), n):
+        mask = np.zeros(len(pooled), bool)
+        mask[list(pick)] = True
+        null.append(stats.prob_improvement(pooled[mask], pooled[~mask]) * len(x) * len(y))
+    null = np.array(null)
+    return float(np.mean(null >= u - 1e-9) if alternative == "greater" else np.mean(null <= u + 1e-9))
+
+
+@pytest.mark.parametrize("n", list(range(1, 22)))
+def test_iqm_is_scipys_trim_mean_of_a_quarter(n):
+    """floor(n / 4) cut from each end (sizes not divisible by 4 included), as scipy's trim_mean."""
+    rng = np.random.default_rng(n)
+    for _ in range(5):
+        x = rng.normal(size=n) ** 3
+        assert stats.iqm(x) == pytest.approx(sps.trim_mean(x, 0.25), rel=1e-12, abs=1e-12)
+    rows = rng.uniform(size=(7, n))   # over the last axis, a row at a time
+    np.testing.assert_allclose(stats.iqm(rows), sps.trim_mean(rows, 0.25, axis=1), rtol=1e-12)
+
+
+def test_iqm_convention_on_sizes_not_divisible_by_four():
+    assert stats.iqm([0, 1, 2, 100, 7, 3]) == pytest.approx(np.mean([1, 2, 3, 7]))   # 6: one cut each end
+    assert stats.iqm([5.0, 1.0, 9.0]) == pytest.approx(5.0)                             # 3: none cut, the mean
+    assert stats.iqm(list(range(9))) == pytest.approx(np.mean(range(2, 7)))             # 9: two cut each end
+
+
+def test_every_interval_takes_at_least_ten_thousand_resamples():
+    assert stats.REPS >= 10_000 and stats.PERMUTATIONS >= 10_000
+    for f in (stats.bootstrap_ci, stats.poi_ci):
+        assert inspect.signature(f).parameters["reps"].default == stats.REPS
+
+
+@pytest.mark.parametrize("n,m", [(8, 8), (3, 5), (6, 4), (9, 8), (1, 7)])
+def test_permutation_p_is_scipys_exact_mann_whitney_without_ties(n, m):
+    rng = np.random.default_rng(10 * n + m)
+    for shift in (-0.8, 0.0, 0.5, 1.5):
+        x, y = rng.normal(shift, 1, n), rng.normal(0, 1, m)
+        for alt in ("greater", "less"):
+            want = sps.mannwhitneyu(x, y, alternative=alt, method="exact").pvalue
+            assert stats.permutation_p(x, y, alt) == pytest.approx(want, rel=1e-9, abs=1e-12)
+    assert stats.permutation_method(n, m) == "exact"
+
+
+@pytest.mark.parametrize("n,m", [(8, 8), (5, 4), (7, 8)])
+def test_permutation_p_counts_ties_half_as_a_brute_force_enumeration(n, m):
+    rng = np.random.default_rng(n + m)
+    for _ in range(3):
+        # bimodal seeds on a coarse grid: many ties within and across the two cells
+        x = np.where(rng.uniform(size=n) < 0.5, 0.0, rng.integers(1, 4, n) / 4)
+        y = np.where(rng.uniform(size=m) < 0.7, 0.0, rng.integers(1, 4, m) / 4)
+        for alt in ("greater", "less"):
+            assert stats.permutation_p(x, y, alt) == pytest.approx(_brute_p(x, y, alt), abs=1e-12)
+
+
+def test_permutation_p_goes_monte_carlo_past_the_exact_limit_seeded():
+    rng = np.random.default_rng(3)
+    x, y = rng.normal(0.4, 1, 12), rng.normal(0, 1, 12)     # C(24, 12) = 2,704,156 splits
+    assert comb(24, 12) > stats.EXACT_MAX
+    assert stats.permutation_method(12, 12) == f"Monte Carlo, {stats.PERMUTATIONS:,} permutations"
+    p = stats.permutation_p(x, y)
+    assert p == stats.permutation_p(x, y)                    # the same random splits each time
+    want = sps.mannwhitneyu(x, y, alternative="greater", method="exact").pvalue
+    assert abs(p - want) < 4 * np.sqrt(want * (1 - want) / stats.PERMUTATIONS) + 1e-4
+    assert stats.comparison(x, y)["test"].startswith("Monte Carlo")
+    # below the limit the same samples are enumerated: the exact value
+    assert stats.permutation_p(x[:8], y[:8]) == pytest.approx(
+        sps.mannwhitneyu(x[:8], y[:8], alternative="greater", method="exact").pvalue)
+
+
+def _nonzero_of(k, n):
+    return np.r_[np.linspace(0.2, 0.9, k), np.zeros(n - k)]
+
+
+def test_a_cell_of_equal_seeds_is_judged_at_the_stated_level():
+    """Against eight zeros the bootstrap interval of P(X > Y) is the other cell's spread alone; the
+    permutation test decides. 4 non-zero of 8: p = C(12, 4) / C(16, 8) = 0.038 (below 0.05:
+    reproduced); 3 of 8: p = 0.10; 4 of 10: the interval lies above 0.5, yet p = 0.069: not
+    separated, and not contradicted the other way round."""
+    zeros = np.zeros(8)
+    four = stats.comparison(_nonzero_of(4, 8), zeros)
+    assert four["p"] == pytest.approx(comb(12, 4) / comb(16, 8)) and four["p"] < 0.05
+    assert four["poi"] == 0.75 and four["poi_lo"] > 0.5 and four["verdict"] == "reproduced"
+    three = stats.comparison(_nonzero_of(3, 8), zeros)
+    assert three["p"] == pytest.approx(comb(13, 5) / comb(16, 8)) == pytest.approx(0.1)
+    assert three["verdict"] == "not separated"
+    ten = stats.comparison(_nonzero_of(4, 10), zeros)
+    assert ten["poi_lo"] > 0.5                               # the interval alone would say reproduced
+    assert ten["p"] == pytest.approx(comb(14, 6) / comb(18, 10)) == pytest.approx(0.0686, abs=1e-4)
+    assert ten["verdict"] == "not separated"
+    back = stats.comparison(zeros, _nonzero_of(4, 10))
+    assert back["poi_hi"] < 0.5 and back["p_less"] == pytest.approx(ten["p"])
+    assert back["verdict"] == "not separated"
+    assert stats.comparison(zeros, _nonzero_of(4, 8))["verdict"] == "contradicted"
+    tied = stats.comparison(zeros, zeros)                    # all ties: P = 0.5, p = 1 both ways
+    assert (tied["poi"], tied["p"], tied["p_less"], tied["verdict"]) == (0.5, 1.0, 1.0, "not separated")
+
+
+def test_the_label_rule():
+    assert stats.verdict(0.55, 0.9, 0.04, 0.99) == "reproduced"
+    assert stats.verdict(0.55, 0.9, 0.05, 0.99) == "not separated"   # the interval alone is not enough
+    assert stats.verdict(0.45, 0.9, 0.001, 0.99) == "not separated"  # nor the test alone
+    assert stats.verdict(0.1, 0.45, 0.99, 0.04) == "contradicted"
+    assert stats.verdict(0.1, 0.45, 0.99, 0.06) == "not separated"
+    assert stats.verdict(0.6, 0.9, 0.001, 0.99, enough=False) == stats.FEW
+    for word in ("above 0.5", "below 0.5", str(stats.ALPHA), f"fewer than {stats.MIN_SEEDS} seeds", "—"):
+        assert word in stats.RULE
+
+
+def test_a_verdict_needs_eight_seeds_a_side():
+    rng = np.random.default_rng(0)
+    c = stats.comparison(rng.uniform(0.8, 1, 3), rng.uniform(0, 0.2, 8))
+    assert c["few"] and c["verdict"] == stats.FEW and c["n"] == (3, 8)
+    assert stats.comparison(rng.uniform(0.8, 1, 8), rng.uniform(0, 0.2, 8))["verdict"] == "reproduced"
+    assert stats.interval(0.1, 0.2, 3) == "—" and stats.interval(0.1, 0.2, 8, 3) == "—"
+    assert stats.interval(0.1, 0.2, 8) == "[0.10, 0.20]" and stats.interval(0.1, 0.2, 8, 10) == "[0.10, 0.20]"
+    assert stats.p_text({"p": 1 / comb(16, 8), "p_less": 0.0386, "test": "exact"}) == "<0.001 / 0.039 (exact)"
+
+
+def test_a_claim_whose_comparisons_disagree_is_mixed():
+    assert verdicts.combine(["reproduced", "contradicted"]) == "mixed"
+    assert verdicts.combine(["contradicted", "not separated", "reproduced"]) == "mixed"
+    assert verdicts.combine(["reproduced", "reproduced"]) == "reproduced"
+    assert verdicts.combine(["contradicted", "not separated"]) == "contradicted"
+    assert verdicts.combine(["reproduced", "not separated"]) == "not separated"
+    assert verdicts.combine(["reproduced", stats.FEW]) == stats.FEW
+    assert verdicts.combine(["contradicted", stats.FEW]) == "contradicted"
+    assert verdicts.combine(["reproduced", None]) is None
+
+
+def _cell(values, steps=1000):
+    return {"values": np.asarray(values, float), "steps": steps, "seeds": len(values), "run": "r"}
+
+
+def test_the_claims_table_prints_the_rule_no_interval_for_three_seeds_and_mixed(monkeypatch):
+    rng = np.random.default_rng(1)
+    hi, lo = rng.uniform(0.8, 1, 8), rng.uniform(0, 0.2, 8)
+    data = {("t", "substate", "easy", "a"): _cell(hi), ("t", "substate", "easy", "b"): _cell(lo),
+            ("t", "substate", "easy", "c"): _cell(rng.uniform(0.8, 1, 3)),
+            ("u", "substate", "easy", "a"): _cell(lo), ("u", "substate", "easy", "b"): _cell(hi)}
+    monkeypatch.setattr(verdicts, "finals", lambda folders: data)
+    claims = [("one", "a ahead of b on t and u", [("t", "substate", "easy", "a", "b"),
+                                                   ("u", "substate", "easy", "a", "b")]),
+              ("two", "c ahead of b", [("t", "substate", "easy", "c", "b")])]
+    md = verdicts.claims_table([], claims).splitlines()
+    first, second, third = (ln.split("|") for ln in md[2:5])
+    assert first[-2].strip() == "**mixed**" and "(reproduced)" in first[6] and "(contradicted)" in second[6]
+    assert "[" in first[6] and "(exact)" in first[7]
+    assert third[5].strip() == "3, 8" and third[6].strip() == "1.00 — (too few seeds)"
+    assert third[-2].strip() == f"**{stats.FEW}**"
+    legend = md[-1]
+    assert stats.RULE in legend and verdicts.CLAIM_RULE in legend
+
+
+def test_the_summary_table_prints_no_interval_under_eight_seeds(monkeypatch):
+    rng = np.random.default_rng(2)
+    data = {("t", "substate", "easy", "ucgr"): _cell(rng.uniform(0.8, 1, 8)),
+            ("t", "substate", "easy", "crl"): _cell(rng.uniform(0, 0.2, 3))}
+    monkeypatch.setattr(verdicts, "finals", lambda folders: data)
+    row = verdicts.summary_table([]).splitlines()[2].split("|")
+    assert "[" in row[2] and "(8)" in row[2] and "**" not in row[2]   # no verdict against a 3-seed cell
+    assert row[5].strip().endswith("— (3)")
+
+
+def test_the_final_table_prints_no_interval_under_eight_seeds(tmp_path):
+    rng = np.random.default_rng(3)
+
+    def row(method, values):
+        st = stats.summary(values)
+        r = {"task": "t", "goal": "substate", "eval_set": "easy", "method": method, "settings": "",
+             "seeds": len(values), "env_steps": 1000, "run": method, "pooled": ""}
+        for m in cells.METRICS:
+            r[f"{m}_mean"], r[f"{m}_std"] = float(np.mean(values)), float(np.std(values))
+        r.update({f"success_{k}": st[k] for k in ("iqm", "iqm_lo", "iqm_hi", "mean_lo", "mean_hi")})
+        r["success_values"] = " ".join(f"{v:.6g}" for v in values)
+        return r
+
+    rows = [row("ucgr", rng.uniform(0.8, 1, 8)), row("mega", rng.uniform(0, 0.2, 8)), row("crl", rng.uniform(0, 1, 3))]
+    md, _ = cells.write_final_table(rows, tmp_path / "final")
+    lines = md.read_text().splitlines()
+    table = [ln.split("|") for ln in lines if ln.startswith("| t |")]
+    ucgr, mega, crl = table[:3]
+    assert "[" in ucgr[8] and "[" in mega[8] and "**" not in ucgr[8]    # not bold: crl has 3 seeds
+    assert crl[8].strip().endswith(" —") and crl[9].strip().endswith(" —")
+    pairs = {(c[4].strip(), c[5].strip()): c for c in table[3:]}
+    assert pairs[("ucgr", "mega")][8].strip() == "reproduced" and "[" in pairs[("ucgr", "mega")][6]
+    assert pairs[("ucgr", "crl")][8].strip() == stats.FEW and pairs[("ucgr", "crl")][6].strip().endswith(" —")
+    assert stats.RULE in md.read_text()
