@@ -14,7 +14,7 @@ import jax
 
 from ucgr.sweep import sizing
 from ucgr.training import restore
-from ucgr.training.chunks import seed_keys
+from ucgr.training.driver import seed_keys
 from ucgr.sweep import plan as sw
 
 CELLS = (("navix", "navix-doorkey"), ("antmaze-substate", "antmaze-u"))

@@ -1,6 +1,6 @@
 """Navix gridworld tasks: observations, goal maps, scripted solutions, no termination, jit/vmap.
 
-Hand-checked facts are for the default fixed layouts (layout_seed=0) of Navix 0.7.4.
+Hand-checked facts: the fixed layouts (layout_seed=0) of Navix 0.7.4; drawn ones: test_navix_layouts.py.
 """
 
 import jax
@@ -19,6 +19,7 @@ from ucgr.envs.navix.registry import (CHANNEL_MAX, MAIN_TASKS, TAG_DOOR, TAG_GOA
                                       TAG_WALL, default_episode_length, navix_id)
 
 L, R, F, PICK, DROP, TOGGLE, DONE = range(7)
+FIXED = "fixed"   # these tests check the one draw of layout_seed 0
 
 # Hand-written solutions of the fixed layouts (see the pictures in the tests below).
 EMPTY_SOLUTION = [F] * 5 + [R] + [F] * 5
@@ -34,8 +35,8 @@ KC32_SOLUTION = [R, R, F, F, R, TOGGLE, F, PICK,  # open (3, 2), pick up the key
 def tasks():
     out = {}
     for name in MAIN_TASKS:
-        out[name, "substate"] = envs.make(name, "substate")
-        out[name, "full"] = envs.make(name, "full")
+        out[name, "substate"] = envs.make(name, "substate", navix_layouts=FIXED)
+        out[name, "full"] = envs.make(name, "full", navix_layouts=FIXED)
     return out
 
 
@@ -335,7 +336,7 @@ def test_compact_features_code_what_changes_along_the_doorkey_solution():
     """--navix-obs compact: along DoorKey's scripted solution, the player's one-hot cell is its
     decoded cell, the key's one-hot cell is where the key lies until it is picked up and zeros after,
     and the door's state goes locked -> open when toggled. 42 units instead of the grid's 1,344."""
-    t = envs.make("navix-doorkey", "substate", navix_obs="compact")
+    t = envs.make("navix-doorkey", "substate", navix_obs="compact", navix_layouts=FIXED)
     H, W = t.layout.height, t.layout.width
     obs = np.asarray(replay("navix-doorkey", DOORKEY_SOLUTION)[0])
     f = np.asarray(jax.jit(t.obs_features)(obs))
@@ -352,39 +353,13 @@ def test_compact_features_code_what_changes_along_the_doorkey_solution():
     assert set(door[:toggled]) == {2} and set(door[toggled:]) == {0}
 
 
-def test_layout_seed_builds_another_layout_and_is_refused_where_it_does_not_apply(tmp_path):
-    from ucgr.config import validate
-    from ucgr.training.trainer import make_train
-
-    base = make_train(Config(env="navix-doorkey")).task
-    other = make_train(Config(env="navix-doorkey", layout_seed=3)).task
-    assert base.layout.grid != other.layout.grid
-    assert other.layout.name.endswith("seed3")
-    assert envs.make("navix-doorkey", layout_seed=3).layout.grid == other.layout.grid
-    with pytest.raises(ConfigError, match="only for Navix"):
-        validate(Config(env="pointmaze-u", layout_seed=1))
-    with pytest.raises(ConfigError, match="layout_seed must be >= 0"):
-        validate(Config(env="navix-doorkey", layout_seed=-1))
-
-
-def test_layout_seed_whose_start_is_the_goal_is_a_clear_error(monkeypatch):
-    from ucgr.envs import registry as tasks
-    from ucgr.envs.navix import task as navix_pkg
-
-    def coincide(name, **kw):
-        raise ValueError(f"{name} with layout_seed={kw['layout_seed']}: start and goal coincide; use another layout_seed")
-
-    monkeypatch.setattr(navix_pkg, "make_navix", coincide)
-    with pytest.raises(ConfigError, match="start and goal coincide"):
-        tasks.build("navix-empty", layout_seed=7)
-
-
 def test_navix_goal_without_doors_keeps_cell_and_held_and_success_along_the_solution():
     """--navix-goal cell+held drops the door flags: a 5-number goal whose success is unchanged."""
     from ucgr.config import validate
 
     name = "navix-keycorridor-s3r3"
-    with_doors, without = envs.make(name), envs.make(name, navix_goal="cell+held")
+    with_doors = envs.make(name, navix_layouts=FIXED)
+    without = envs.make(name, navix_goal="cell+held", navix_layouts=FIXED)
     assert with_doors.goal_dim == 5 + len(_build(name, 0).door_cells) and without.goal_dim == 5
     np.testing.assert_array_equal(without.eval_goals["easy"], with_doors.eval_goals["easy"][:, :5])
     obs, _, _ = replay(name, solution(name))    # every observation of the scripted solution
@@ -404,7 +379,8 @@ def test_navix_goal_without_doors_keeps_cell_and_held_and_success_along_the_solu
 def test_navix_goal_input_codes_the_cell_one_hot_and_raw_leaves_the_goal_as_it_is():
     """--navix-goal-input: what the networks see of a substate goal (success and the goal itself unchanged)."""
     name = "navix-keycorridor-s3r3"
-    onehot, raw = envs.make(name, navix_goal_input="onehot"), envs.make(name)
+    onehot = envs.make(name, navix_goal_input="onehot", navix_layouts=FIXED)
+    raw = envs.make(name, navix_layouts=FIXED)
     assert raw.goal_features is None
     obs, _, _ = replay(name, solution(name))
     goals = jax.vmap(onehot.goal_of)(obs)
@@ -416,9 +392,9 @@ def test_navix_goal_input_codes_the_cell_one_hot_and_raw_leaves_the_goal_as_it_i
     np.testing.assert_array_equal(np.stack([rows, cols], 1), np.asarray(goals[:, :2]).astype(int))
     assert (coded[:, :H].sum(1) == 1).all() and (coded[:, H:H + W].sum(1) == 1).all()
     np.testing.assert_array_equal(coded[:, H + W:], np.asarray(goals[:, 2:]))
-    both = np.asarray(envs.make(name, navix_goal_input="onehot+raw").goal_features(goals))
+    both = np.asarray(envs.make(name, navix_goal_input="onehot+raw", navix_layouts=FIXED).goal_features(goals))
     np.testing.assert_array_equal(both, np.concatenate([coded, np.asarray(goals[:, :2])], 1))
     # the learner feeds the coded goal to the networks
     from ucgr.training.trainer import make_train
-    tr = make_train(Config(env=name, navix_goal_input="onehot"))
+    tr = make_train(Config(env=name, navix_goal_input="onehot", navix_layouts=FIXED))
     assert tr.learner._goal_in(jnp.asarray(goals)).shape == coded.shape

@@ -462,7 +462,7 @@ def test_yaml_and_json_config_files(reference, tmp_path, monkeypatch):
 
 def test_chunks_cover_the_interval_in_near_equal_parts():
     """A prime interval (61 rounds, the ant at some budgets) is 10 chunks, not one 61-round chunk."""
-    from ucgr.training.chunks import chunk_bounds as _chunk_bounds
+    from ucgr.training.driver import chunk_bounds as _chunk_bounds
 
     for rounds in (1, 3, 10, 28, 61, 121, 1000):
         b = _chunk_bounds(rounds)

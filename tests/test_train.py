@@ -96,7 +96,7 @@ def test_runner_writes_run_directory(tiny_cfg, tmp_path):
 def test_a_run_too_big_for_memory_is_refused_before_compiling(tiny_cfg, tmp_path, monkeypatch):
     import pytest
 
-    from ucgr.training import chunks as drive
+    from ucgr.training import driver as drive
 
     from ucgr.training import driver as runner
     from ucgr.errors import ConfigError

@@ -15,9 +15,17 @@ from pathlib import Path
 
 import click
 
-from ucgr.config import Config, SETTINGS, from_dict, load_config_file, validate
+from ucgr import console
+from ucgr.config import METHODS, SETTINGS, Config, from_dict, load_config_file, ratio_text, resolve, validate
+from ucgr.envs import registry as tasks
 from ucgr.errors import ConfigError, Fault, SweepFailed
-from ucgr.runs.files import resume_settings
+from ucgr.report import tables, verdicts
+from ucgr.report.cells import find_runs
+from ucgr.runs.files import read_done, resume_settings
+from ucgr.sweep import launch
+from ucgr.sweep import plan as sw
+from ucgr.sweep.sizing import size_cells
+from ucgr.training.cache import enable_compilation_cache
 
 
 def _flag_type(f):
@@ -77,8 +85,6 @@ def cli(ctx):
     """ucgr: unsupervised goal-conditioned RL with contrastive critics (UCGR, CRL, MEGA)."""
     # Reuse compiled programs across runs (see ucgr.training.cache); the benchmark measures real compiles.
     if ctx.invoked_subcommand not in (None, "bench", "envs"):
-        from ucgr.training.cache import enable_compilation_cache
-
         enable_compilation_cache()
 
 
@@ -87,27 +93,15 @@ def cli(ctx):
 @click.option("--quiet", is_flag=True, help="no progress bar")
 @click.option("--num-seeds", type=click.IntRange(min=1), default=1, show_default=True,
               help="train seeds seed, seed+1, ... together, vmapped in one compiled program")
-@click.option("--distributed", is_flag=True,
-              help="join a multi-host run with jax.distributed (coordinator from the cluster's environment or "
-                   "JAX_COORDINATOR_ADDRESS, JAX_NUM_PROCESSES, JAX_PROCESS_ID)")
 @click.option("--resume", "resume_dir", type=str, default=None,
               help="continue the run in this directory from its last checkpoint")
 @click.option("--allow-change", type=str, default="",
               help="with --resume: comma-separated settings that may differ from the saved run")
 @config_options
 @click.pass_context
-def train(ctx, config_file, quiet, num_seeds, distributed, resume_dir, allow_change, **kwargs):
+def train(ctx, config_file, quiet, num_seeds, resume_dir, allow_change, **kwargs):
     """Train one agent and write a run directory (config, metrics, curriculum frames, parameters)."""
-    from ucgr.training.driver import run
-
-    if distributed:
-        import os
-
-        from ucgr.training.placement import init_distributed
-
-        n = os.environ.get("JAX_NUM_PROCESSES")
-        pid = os.environ.get("JAX_PROCESS_ID")
-        init_distributed(os.environ.get("JAX_COORDINATOR_ADDRESS"), int(n) if n else None, int(pid) if pid else None)
+    from ucgr.training.driver import run   # JAX, kept off the command line's start-up
 
     if resume_dir:
         cfg, seeds = resume_config(ctx, kwargs, config_file, resume_dir, allow_change)
@@ -150,14 +144,12 @@ def bench(ctx, config_file, methods, seed_counts, rounds, reps, out, parts, **kw
     cfg = build_config(ctx, kwargs, config_file)
     counts = _int_list(seed_counts, "--seeds")
     names = [m.strip() for m in methods.split(",")] if methods else [cfg.method]
-    from ucgr.config import METHODS
-
     for m in names:
         if m not in METHODS:
             raise ConfigError(f"--methods: unknown method '{m}'; choose from {', '.join(METHODS)}")
-    from ucgr.training.bench import bench as run_bench
+    from ucgr.training.bench import bench as run_bench   # JAX, kept off the command line's start-up
 
-    res = run_bench(cfg, names, counts, rounds, reps, parts=parts, echo=click.echo)
+    res = run_bench(cfg, names, counts, rounds, reps, parts=parts)
     if out:
         Path(out).write_text(json.dumps(res, indent=2) + "\n")
         click.echo(f"wrote {out}")
@@ -166,8 +158,6 @@ def bench(ctx, config_file, methods, seed_counts, rounds, reps, out, parts, **kw
 @cli.command()
 def envs():
     """List every task with its goal spaces and evaluation sets."""
-    from ucgr.envs import registry as tasks
-
     # Listed from the task registry's specs: nothing is built (an ant would load Brax, a Navix task
     # compile its layout).
     for spec in tasks.specs(listed_only=True):
@@ -183,8 +173,6 @@ def envs():
         label = "other Navix sizes" if fams == ["navix"] else "other tasks"
         click.echo(f"{label}: " + ", ".join(others))
     click.echo("Navix: one fixed layout per task, Navix's reset from PRNGKey(0); --layout-seed N draws another")
-    from ucgr.config import Config, ratio_text, resolve
-
     click.echo("default update ratio per family (--updates-per-round; the paper: 1 update per 16 env steps):")
     for fam, spec in tasks.families().items():
         click.echo(f"  {fam:10s} {ratio_text(resolve(Config(env=spec.name), spec.discrete))}")
@@ -196,7 +184,7 @@ def envs():
 @click.option("--out", type=click.Path(dir_okay=False), default=None, help="GIF path (default RUN_DIR/curriculum.gif)")
 def curriculum(run_dir, fps, out):
     """Assemble a run's curriculum frames into one animated GIF."""
-    from ucgr.runs.frames import curriculum_gif
+    from ucgr.runs.frames import curriculum_gif   # matplotlib, kept off the command line's start-up
 
     try:
         path = curriculum_gif(Path(run_dir), out, fps)
@@ -221,8 +209,7 @@ def plot(dirs, metrics, eval_set, out, title):
     OUT/<metric>.png and .pdf and OUT/final.md and .csv (each cell's final metrics, mean ± std over
     seeds). A single run directory also gets its three training curves in DIR/curves.png, as before.
     """
-    from ucgr.report.cells import find_runs
-    from ucgr.report.plots import report, training_curves
+    from ucgr.report.plots import report, training_curves   # matplotlib, kept off the command line's start-up
 
     for d in dirs:
         if not Path(d).is_dir():
@@ -286,18 +273,12 @@ def sweep(suite, scale, envs_, methods, goals, seeds, first_seed, sets, config_f
     and the others go on (exit code 1 at the end). --launcher ray / slurm runs each cell on a cluster
     (OUT on a filesystem every worker shares): docs/cluster.md.
     """
-    from ucgr.sweep import plan as sw
-
     cells, fast, jobs, out = sw.plan(suite, scale, envs_, methods, goals, seeds, first_seed, sets, config_file,
                                      out, jobs, fast_compile)
-    from ucgr.sweep import launch
-
     runner_of_cells = launch.make(launcher, jobs=jobs, fast=fast, progress=not quiet, address=address,
                                   cell_cpus=cell_cpus, cell_gpus=cell_gpus, retries=retries,
                                   slurm_partition=slurm_partition, slurm_time=slurm_time)
     if dry_run or device_memory:
-        from ucgr.sweep.sizing import size_cells
-
         lines = size_cells(cells, device_memory)   # shapes only: refuses before anything compiles
         if dry_run:
             for line in lines:
@@ -307,12 +288,12 @@ def sweep(suite, scale, envs_, methods, goals, seeds, first_seed, sets, config_f
             return
     failed = None
     try:
-        sw.run_sweep(cells, out, fast=fast, echo=click.echo, launcher=runner_of_cells)
+        sw.run_sweep(cells, out, fast=fast, launcher=runner_of_cells)
     except SweepFailed as e:
         failed = e
-    done = [out / c.name for c in cells if (out / c.name / sw.DONE).is_file()]
+    done = [out / c.name for c in cells if read_done(out / c.name) is not None]
     if do_plot and done:
-        from ucgr.report.plots import report
+        from ucgr.report.plots import report   # matplotlib, kept off the command line's start-up
 
         for p in report(done, out / "figures", ["success", "maintenance", "distance"], title=suite or ""):
             click.echo(f"wrote {p}")
@@ -331,39 +312,87 @@ def sweep(suite, scale, envs_, methods, goals, seeds, first_seed, sets, config_f
 def render(run_dir, episodes, steps, seed, every):
     """Roll out evaluation episodes from a run's last checkpoint: RUN_DIR/render/trajectories.png (top-down
     paths over the maze) and, for the ant, RUN_DIR/render/episodes.html (Brax's viewer)."""
-    from ucgr.report.render import render as run_render
+    from ucgr.report.render import render as run_render   # JAX, kept off the command line's start-up
 
     if not Path(run_dir).is_dir():
         raise ConfigError(f"no run directory {run_dir}")
     run_render(Path(run_dir), episodes=episodes, steps=steps, seed=seed, every=every, echo=click.echo)
 
 
-@cli.command(context_settings={"ignore_unknown_options": True, "allow_extra_args": True})
-@click.argument("args", nargs=-1, type=click.UNPROCESSED)
-def table(args):
-    """The docs' tables from committed run folders: DIRS (a row per run), --final CSV..., --summary,
-    --claims or --corr DIR... (verdicts with intervals), --update PAGE... (every marked table of a
-    page), --collect SWEEP DEST (a sweep's small files)."""
-    from ucgr.report import tables
+class _TableModes(click.Group):
+    """``ucgr table``'s modes, one subcommand each. The forms the docs' markers use work too: a mode's
+    flag (``--final X`` is ``final X``) and run folders alone (``DIR...`` is ``runs DIR...``)."""
 
-    if not args:
-        raise ConfigError("ucgr table needs run folders, or --final/--summary/--claims/--corr/--update/--collect")
-    tables.main(list(args))
+    def parse_args(self, ctx, args):
+        if args and args[0].startswith("--") and args[0][2:] in self.commands:
+            args = [args[0][2:], *args[1:]]
+        elif args and not args[0].startswith("-") and args[0] not in self.commands:
+            args = ["runs", *args]
+        return super().parse_args(ctx, args)
+
+
+@cli.group(cls=_TableModes, invoke_without_command=True)
+@click.pass_context
+def table(ctx):
+    """The docs' tables (Markdown) from committed run folders; each mode has its own --help."""
+    if ctx.invoked_subcommand is None:
+        raise click.UsageError(f"ucgr table needs a mode: {', '.join(table.commands)} (ucgr table --help)")
+
+
+def _table_mode(name: str, make, what: str, doc: str):
+    """A mode that prints the table ``make`` draws from its arguments (paths that must exist)."""
+    @table.command(name, help=doc)
+    @click.argument("paths", nargs=-1, required=True, metavar=what, type=click.Path(exists=True))
+    def mode(paths):
+        click.echo(make([Path(p) for p in paths]))
+
+
+_table_mode("runs", tables.table, "DIR...", "A row per run folder (DIR: a run, or a sweep of them): final success, "
+            "seeds at 0.5, steps to it, the frontier diagnostics; the settings that differ between rows.")
+_table_mode("final", tables.final_csv_table, "CSV...", "A row per task and goal space of `ucgr plot`'s final.csv "
+            "files: each method's final success on the easy / hard set.")
+_table_mode("summary", verdicts.summary_table, "DIR...", "The README's table: IQM and interval per method.")
+_table_mode("claims", verdicts.claims_table, "DIR...", "The paper's claims and their verdicts, with intervals.")
+_table_mode("corr", verdicts.correlation_table, "DIR...", "What the curricula's scores track.")
+
+
+@table.command("file")
+@click.argument("path", type=click.Path(exists=True, dir_okay=False))
+def table_file(path):
+    """A benchmark's committed table, verbatim."""
+    click.echo(Path(path).read_text().rstrip("\n"))
+
+
+@table.command("update")
+@click.argument("pages", nargs=-1, required=True, type=click.Path(exists=True, dir_okay=False))
+def table_update(pages):
+    """Regenerate every marked table (<!-- table: ... -->) of each PAGE from its data."""
+    for page in pages:
+        tables.update(page)
+
+
+@table.command("collect")
+@click.argument("sweep", type=click.Path(exists=True, file_okay=False))
+@click.argument("dest", type=click.Path(file_okay=False))
+def table_collect(sweep, dest):
+    """Copy each finished cell's small files (metrics, config, summary, last frame) from SWEEP into DEST."""
+    tables.collect(sweep, dest)
 
 
 def main(argv=None):
-    try:
-        cli.main(args=argv, prog_name="ucgr", standalone_mode=False)
-    except (ConfigError, click.UsageError, click.BadParameter) as e:
-        msg = e.format_message() if isinstance(e, click.ClickException) else str(e)
-        click.echo(f"ucgr: error: {' '.join(msg.split())}", err=True)
-        sys.exit(2)
-    except click.exceptions.Abort:
-        click.echo("ucgr: interrupted", err=True)
-        sys.exit(130)
-    except Fault as e:   # a run or sweep stopped (non-finite, disk full, interrupted, failed cells)
-        click.echo(f"ucgr: {e.prefix}{' '.join(str(e).split())}", err=True)
-        sys.exit(e.exit_code)
+    with console.showing():   # the library's lines and progress bars, as the command line shows them
+        try:
+            cli.main(args=argv, prog_name="ucgr", standalone_mode=False)
+        except (ConfigError, click.UsageError, click.BadParameter) as e:
+            msg = e.format_message() if isinstance(e, click.ClickException) else str(e)
+            click.echo(f"ucgr: error: {' '.join(msg.split())}", err=True)
+            sys.exit(2)
+        except click.exceptions.Abort:
+            click.echo("ucgr: interrupted", err=True)
+            sys.exit(130)
+        except Fault as e:   # a run or sweep stopped (non-finite, disk full, interrupted, failed cells)
+            click.echo(f"ucgr: {e.prefix}{' '.join(str(e).split())}", err=True)
+            sys.exit(e.exit_code)
 
 
 if __name__ == "__main__":

@@ -16,7 +16,7 @@ from typing import Any, Optional
 from ucgr.envs import registry as _tasks
 from ucgr.errors import ConfigError, closest
 from ucgr.envs.spec import (ANT_PIPELINES, GOAL_SPACES, NAVIX_GOAL_INPUTS, NAVIX_GOALS,  # noqa: F401  (the
-                           NAVIX_OBS, TaskOptions)                                     # tasks' choices)
+                           NAVIX_LAYOUT_DEFAULTS, NAVIX_LAYOUTS, NAVIX_OBS, TaskOptions)  # tasks' choices)
 
 METHODS = ("ucgr", "crl", "mega", "achieved")
 ENERGIES = ("l2", "dot")
@@ -47,15 +47,20 @@ class Config:
     maze: Optional[str] = _s(None, "text file with your own maze layout (pointmaze-custom)")
     success_radius: float = _s(0.25, "point maze: success if x-y within this many cells", lo=0.0, lo_open=True)
     episode_length: int = _s(0, "time limit per episode in steps (0: the task's default)", lo=0)
-    navix_obs: str = _s("compact", "Navix network input: what changes in the fixed layout, one-hot (compact); "
-                        "every cell one-hot (onehot; +player: and the player's cell); the raw grid (scaled)", choices=NAVIX_OBS)
-    navix_goal: str = _s("cell+held+doors", "Navix sub-state goal: the player's cell, what it holds and each door's "
-                         "open flag, or the cell and what it holds (success never compares doors)", choices=NAVIX_GOALS)
+    navix_obs: Optional[str] = _s(None, "Navix network input: what changes in the fixed layout, one-hot (compact); every "
+                                  "cell one-hot (onehot; +player: and the player's cell); the raw grid (scaled) (default: "
+                                  "%s on a fixed map, %s on drawn ones)" % NAVIX_LAYOUT_DEFAULTS["navix_obs"], choices=NAVIX_OBS)
+    navix_goal: Optional[str] = _s(None, "Navix sub-state goal: the player's cell, what it holds and each door's open "
+                                   "flag, or the cell and what it holds (success never compares doors) (default: %s on a "
+                                   "fixed map, %s on drawn ones)" % NAVIX_LAYOUT_DEFAULTS["navix_goal"], choices=NAVIX_GOALS)
+    navix_layouts: Optional[str] = _s(None, "Navix: a new layout every episode, evaluated on layouts drawn from keys no "
+                                      "training episode used (random), or the one of --layout-seed (fixed) "
+                                      "(default: random)", choices=NAVIX_LAYOUTS)
     navix_goal_input: str = _s("raw", "Navix sub-state goal as the networks see it: its numbers (raw), the cell's "
                                "row and column one-hot and the rest as it is (onehot), or both (onehot+raw)",
                                choices=NAVIX_GOAL_INPUTS)
     pipeline: str = _s("spring", "antmaze: Brax physics pipeline", choices=ANT_PIPELINES)
-    layout_seed: int = _s(0, "Navix: the one fixed layout, the one Navix's reset draws from PRNGKey(N)", lo=0)
+    layout_seed: int = _s(0, "Navix, layouts fixed: the one layout, the one Navix's reset draws from PRNGKey(N)", lo=0)
     # --- run --------------------------------------------------------------------------------
     method: str = _s("ucgr", "goal-selection strategy", choices=METHODS)
     steps: int = _s(1_000_000, "total environment steps (all parallel envs together)", lo=1)
@@ -205,6 +210,8 @@ FAMILY_DEFAULTS = {
     "on_reach": {fam: spec.on_reach for fam, spec in _tasks.families().items()},
     "ucgr_subset": {fam: spec.ucgr_subset for fam, spec in _tasks.families().items()},
 }
+# Settings whose default (None) depends on the task and whether its layouts are drawn (TaskOptions.for_task).
+LAYOUT_DEFAULTS = ("navix_layouts", *NAVIX_LAYOUT_DEFAULTS)
 # JaxGCRL's CRL, the paper's backbone: about one update of batch 256 per 16 environment steps.
 PAPER_STEPS_PER_UPDATE = 16
 
@@ -236,7 +243,7 @@ def for_actions(cfg: "Config", name: str, discrete: bool):
 
 def resolve(cfg: "Config", discrete: bool) -> "Config":
     """``cfg`` with every setting of ``ACTION_SPACE_DEFAULTS`` left unset given its value for this
-    action space. The trainer and the learner work on the resolved copy; a run's ``config.json``
+    action space (and those of ``FAMILY_DEFAULTS`` and ``LAYOUT_DEFAULTS`` for its task). The trainer and the learner work on the resolved copy; a run's ``config.json``
     keeps what the user set."""
     kw = {name: for_actions(cfg, name, discrete) for name in ACTION_SPACE_DEFAULTS}
     for name, by_family in FAMILY_DEFAULTS.items():
@@ -244,6 +251,10 @@ def resolve(cfg: "Config", discrete: bool) -> "Config":
             kw[name] = _family_default(name, cfg.env)
     if cfg.ucgr_subset is None:   # the family's subset, at most the batch it is drawn from
         kw["ucgr_subset"] = min(kw["ucgr_subset"], cfg.batch_size)
+    spec = _tasks.find(cfg.env)
+    if spec is not None:
+        opts = TaskOptions.of(cfg).for_task(spec, cfg.goal)
+        kw |= {name: getattr(opts, name) for name in LAYOUT_DEFAULTS if getattr(cfg, name) is None}
     out = cfg.replace(**kw)
     _RESOLVED.add(out)
     return out

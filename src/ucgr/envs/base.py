@@ -57,3 +57,16 @@ class Task:
     obs_levels: Optional[np.ndarray] = None
     goal_levels: Optional[np.ndarray] = None
     notes: str = ""
+    # A task that is a distribution of layouts (Navix under navix_layouts=random): start state ->
+    # that episode's evaluation goal (goal_dim,), jittable. It replaces ``eval_goals`` in evaluation
+    # (run on layouts drawn from evaluation keys) and for crl; ``eval_goals`` then holds the goal of
+    # one draw (pictures). None: a task whose evaluation goals are its fixed sets.
+    episode_goal: Optional[Callable[[EnvState], jax.Array]] = None
+    # with episode_goal: (state, goal) -> bool, whether the goal can be achieved in the state's layout
+    # (curriculum/commanded_reachable); None: one layout, whose commanded goals all can
+    reachable: Optional[Callable[[EnvState, jax.Array], jax.Array]] = None
+
+    @property
+    def drawn(self) -> bool:
+        """Whether each episode runs on a layout of its own (``episode_goal`` is set)."""
+        return self.episode_goal is not None

@@ -67,12 +67,13 @@ def _ant_episode_length():
 
 
 def _navix_build(spec, goal, *, episode_length=None, navix_obs="compact", layout_seed=0,
-                 navix_goal="cell+held+doors", navix_goal_input="raw", **_):
+                 navix_goal="cell+held+doors", navix_goal_input="raw", navix_layouts="random", **_):
     from ucgr.envs.navix import task as navix_task   # Navix, imported only when a gridworld is built
 
     try:
         return navix_task.make_navix(spec.name, goal=goal, episode_length=episode_length, obs_coding=navix_obs,
-                          layout_seed=layout_seed, goal_fields=navix_goal, goal_input=navix_goal_input)
+                                     layout_seed=layout_seed, goal_fields=navix_goal, goal_input=navix_goal_input,
+                                     layouts=navix_layouts)
     except ValueError as e:   # e.g. a layout whose start and goal coincide
         raise ConfigError(str(e)) from None
 
@@ -85,7 +86,8 @@ def navix_spec(name: str, description: str, listed: bool = True) -> TaskSpec:
     return TaskSpec(name=name, family="navix", description=description, build=_navix_build, discrete=True,
                     episode_length=_navix_episode_length(name), same_eval_sets=True,
                     distance_unit="grid cells, Manhattan", num_envs=64, updates_per_round=64, on_reach="next",
-                    ucgr_subset=64, listed=listed, packages_family="navix")
+                    ucgr_subset=64, listed=listed, packages_family="navix",
+                    drawn_layouts=navix_registry.family(name) != "empty")
 
 
 _MAZES = {"u": "U", "big": "Big", "hardest": "Hardest"}

@@ -19,8 +19,8 @@ from typing import Callable, Optional
 from ucgr.envs import catalogue
 from ucgr.envs.deps import check_family
 from ucgr.errors import ConfigError, closest
-from ucgr.envs.spec import (ANT_PIPELINES, GOAL_SPACES, NAVIX_GOAL_INPUTS, NAVIX_GOALS, NAVIX_OBS,  # noqa: F401
-                           TaskOptions, TaskSpec)                                             # (the choices)
+from ucgr.envs.spec import (ANT_PIPELINES, GOAL_SPACES, NAVIX_GOAL_INPUTS, NAVIX_GOALS,  # noqa: F401 (the
+                           NAVIX_LAYOUTS, NAVIX_OBS, TaskOptions, TaskSpec)                # choices)
 
 _REGISTRY: dict[str, TaskSpec] = {}
 _LOADERS: list[Callable[[], None]] = []     # families registered on first look-up (their names need a module)
@@ -146,9 +146,10 @@ def check(env: str, goal: str, options: Optional[TaskOptions] = None, sa_encoder
         raise ConfigError(f"--maze is only for {', '.join(own)} (got env {env})")
     if layout_seed and spec.family != "navix":
         raise ConfigError(f"--layout-seed is only for Navix tasks ({env} has one layout; a maze of your own: --maze)")
+    _check_layouts(spec, o, goal)
     for flag, value, default in (("--navix-goal", navix_goal, NAVIX_GOALS[0]),
                                  ("--navix-goal-input", navix_goal_input, NAVIX_GOAL_INPUTS[0])):
-        if value != default and (spec.family != "navix" or goal != "substate"):
+        if value is not None and value != default and (spec.family != "navix" or goal != "substate"):
             raise ConfigError(f"{flag} {value} is only for Navix sub-state goals (got {env}, goal {goal})")
     if spec.packages_family:
         check_family(spec.packages_family)
@@ -160,13 +161,38 @@ def check(env: str, goal: str, options: Optional[TaskOptions] = None, sa_encoder
     return spec
 
 
+def _check_layouts(spec: TaskSpec, o: TaskOptions, goal: str) -> None:
+    """--navix-layouts: a known value, only for Navix tasks; with drawn layouts, no --layout-seed
+    (it picks the one draw of ``fixed``) and a network input that sees the map."""
+    if o.navix_layouts is not None and o.navix_layouts not in NAVIX_LAYOUTS:
+        raise ConfigError(f"navix_layouts must be one of {', '.join(NAVIX_LAYOUTS)}; got '{o.navix_layouts}'")
+    if spec.family != "navix":
+        if o.navix_layouts is not None:
+            raise ConfigError(f"--navix-layouts is only for Navix tasks (got env {spec.name})")
+        return
+    if (o.navix_layouts or NAVIX_LAYOUTS[0]) == "random" and spec.drawn_layouts:
+        if o.layout_seed:
+            raise ConfigError(f"--layout-seed picks the one layout of --navix-layouts fixed; with random, "
+                              f"every reset of {spec.name} draws its own")
+        if o.navix_obs == "compact":
+            raise ConfigError("--navix-obs compact leaves the walls out, so it codes one fixed map; with "
+                              "--navix-layouts random use onehot, onehot+player or scaled")
+
+
+def options_for(name: str, goal: str = "substate", options: Optional[TaskOptions] = None) -> TaskOptions:
+    """``options`` with the settings left unset at their value for task ``name`` and ``goal``
+    (``TaskOptions.for_task``): what its builder gets."""
+    return (options or TaskOptions()).for_task(get(name), goal)
+
+
 def build(name: str, goal: str = "substate", options: Optional[TaskOptions] = None, **kw):
-    """Build task ``name`` (checked first) with ``options`` (or the ``TaskOptions`` fields as keywords)."""
+    """Build task ``name`` (checked first) with ``options`` (or the ``TaskOptions`` fields as keywords);
+    the options left unset take their value for the task (``options_for``)."""
     options = options or TaskOptions(**kw)
     spec = check(name, goal, options)
-    return spec.build(spec, goal, **options.builder_kwargs())
+    return spec.build(spec, goal, **options_for(name, goal, options).builder_kwargs())
 
 
-__all__ = ["TaskSpec", "TaskOptions", "GOAL_SPACES", "NAVIX_OBS", "NAVIX_GOALS", "NAVIX_GOAL_INPUTS", "ANT_PIPELINES",
-           "register", "unregister", "find", "known", "get", "specs", "names", "family", "families", "is_discrete",
-           "same_eval_sets", "distance_unit", "check", "build"]
+__all__ = ["TaskSpec", "TaskOptions", "GOAL_SPACES", "NAVIX_OBS", "NAVIX_GOALS", "NAVIX_GOAL_INPUTS", "NAVIX_LAYOUTS",
+           "ANT_PIPELINES", "register", "unregister", "find", "known", "get", "specs", "names", "family", "families", "is_discrete",
+           "same_eval_sets", "distance_unit", "check", "options_for", "build"]

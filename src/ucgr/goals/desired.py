@@ -1,5 +1,7 @@
 """crl: the supervised baseline. Commands goals drawn uniformly from the task's desired set
-(the evaluation set named by ``desired``), as the paper's CRL trains on the evaluation goals."""
+(the evaluation set named by ``desired``), as the paper's CRL trains on the evaluation goals. On a
+task that is a distribution of layouts (``Task.episode_goal``) the evaluation goal is each
+episode's own, so each env commands its own episode's evaluation goal."""
 
 from __future__ import annotations
 
@@ -16,11 +18,20 @@ class Pool(NamedTuple):
     scores: jax.Array
 
 
+class EpisodeGoals(GoalStrategy):
+    """A strategy that commands each env its own episode's evaluation goal (``Task.episode_goal`` of
+    the episode's start state) in place of ``propose``'s: the training loop reads it when the episode
+    starts, where ``propose``, drawn once a round for every env, cannot see the new layout."""
+
+    per_episode = True
+
+
 # Width of the Gaussians drawn around desired goals in the pictures' heatmap (maze cells).
 _PICTURE_SIGMA = 0.25
 
 
 def make(cfg, task, learner) -> GoalStrategy:
+    # On a distribution of layouts the set holds one draw's goal: it only draws the pictures.
     desired = jnp.asarray(task.eval_goals[cfg.desired], jnp.float32)
 
     def init(key, start_goals):
@@ -35,4 +46,5 @@ def make(cfg, task, learner) -> GoalStrategy:
         sigma = _PICTURE_SIGMA * task.cell_size
         return -jax.nn.logsumexp(-0.5 * d2 / sigma ** 2, axis=1)
 
-    return pooled("crl", init, refresh, score, subset=1)
+    strategy = pooled("crl", init, refresh, score, subset=1)
+    return EpisodeGoals(*strategy) if task.drawn else strategy

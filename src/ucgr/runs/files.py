@@ -24,6 +24,7 @@ CONFIG = "config.json"
 METRICS_JSONL = "metrics.jsonl"
 METRICS_CSV = "metrics.csv"
 SUMMARY = "summary.json"
+DONE = "done.json"   # a finished sweep cell's outcome, written after summary.json (ucgr.runs.folder.write_done)
 # Settings that say where a run is written and how it is measured or logged, not what it trains: runs
 # that differ only in them are one configuration in a figure or a table.
 MEASUREMENT = frozenset({"seed", "run_dir", "num_evals", "eval_episodes", "checkpoint_every", "keep_checkpoints",
@@ -73,6 +74,9 @@ def read_run(run_dir) -> tuple[dict, list] | None:
 # Settings whose default for discrete (Navix) tasks changed what a run does when they were added:
 # a saved Navix run that predates one of them ran with this value, not with today's default.
 PREDATED_DISCRETE = {"sa_encoder": "concat", "actor_random_goals": 0.0}
+# Settings of Navix tasks whose first value was a behaviour kept since as a choice: a saved Navix run
+# without the key ran with this value (one fixed layout), not with today's default.
+PREDATED_NAVIX = {"navix_layouts": "fixed"}
 
 # Settings that older runs saved and ucgr no longer has (MEGA's shared pool).
 RETIRED = ("mega_pool",)
@@ -80,10 +84,13 @@ RETIRED = ("mega_pool",)
 
 def with_defaults(saved: dict) -> dict:
     """A run's saved settings with the ones it predates (added to ucgr later) at the value it ran
-    with: their defaults, except ``PREDATED_DISCRETE`` for runs of a discrete-action task (Navix)."""
+    with: their defaults, except ``PREDATED_DISCRETE`` for runs of a discrete-action task and
+    ``PREDATED_NAVIX`` for runs of a Navix task."""
     out = {**Config().to_dict(), **saved}
     if _tasks.is_discrete(str(saved.get("env", ""))):
         out.update({k: v for k, v in PREDATED_DISCRETE.items() if k not in saved})
+    if _tasks.family(str(saved.get("env", ""))) == "navix":
+        out.update({k: v for k, v in PREDATED_NAVIX.items() if k not in saved})
     return out
 
 
@@ -258,7 +265,15 @@ class MetricsWriter:
             raise
 
 
+# ------------------------------------------------------------------------------------------------
+# done.json
 
-__all__ = ["CONFIG", "METRICS_JSONL", "METRICS_CSV", "SUMMARY", "MEASUREMENT", "save_config", "read_config", "read_run",
-           "PREDATED_DISCRETE", "RETIRED", "with_defaults", "saved_config", "changed_settings", "same_run",
-           "compared_sets", "read_metrics", "MetricsWriter"]
+def read_done(run_dir) -> dict | None:
+    """A finished sweep cell's outcome from its ``done.json``; None where it has none."""
+    path = Path(run_dir) / DONE
+    return json.loads(path.read_text()) if path.is_file() else None
+
+
+__all__ = ["CONFIG", "METRICS_JSONL", "METRICS_CSV", "SUMMARY", "DONE", "MEASUREMENT", "save_config", "read_config", "read_run",
+           "PREDATED_DISCRETE", "PREDATED_NAVIX", "RETIRED", "with_defaults", "saved_config", "changed_settings", "same_run",
+           "compared_sets", "read_metrics", "MetricsWriter", "read_done"]

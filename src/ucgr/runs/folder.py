@@ -5,7 +5,9 @@ earlier run. Held open for the run (``with folder:``), the driver only says what
 (``start``, ``evaluated``); a run that stops leaves through it: a signal's checkpoint is written
 there, a non-finite value's message names the last good checkpoint, and a write that fails for lack
 of space (ENOSPC, a quota) becomes one ``DiskFull`` line naming what was being written (each write
-says what it is before it starts), what the folder kept and how to go on.
+says what it is before it starts), what the folder kept and how to go on. A sweep cell's folder
+also gets ``done.json``, its outcome, once its run has returned (``write_done``; read back with
+``ucgr.runs.files.read_done``).
 """
 
 from __future__ import annotations
@@ -13,13 +15,14 @@ from __future__ import annotations
 import datetime as _dt
 import errno as _errno
 import json
+import os
 import shutil
 from pathlib import Path
 from typing import Any, NamedTuple
 
 from ucgr.runs import checkpoint as ckpt
 from ucgr.errors import ConfigError, DiskFull, Interrupted, NonFiniteError, StopRequested
-from ucgr.runs.files import MetricsWriter, save_config
+from ucgr.runs.files import DONE, MetricsWriter, save_config
 
 _NO_SPACE = (_errno.ENOSPC, _errno.EDQUOT)
 
@@ -50,6 +53,14 @@ def _free(folder: Path) -> int | None:
         return shutil.disk_usage(folder).free
     except OSError:
         return None
+
+
+def write_done(run_dir, info: dict) -> None:
+    """A sweep cell's ``done.json``: its outcome, written whole (a temporary file, then renamed) once
+    its run has returned, so after the run's summary.json."""
+    tmp = Path(run_dir) / (DONE + ".tmp")
+    tmp.write_text(json.dumps(info, indent=2) + "\n")
+    os.replace(tmp, Path(run_dir) / DONE)
 
 
 class Start(NamedTuple):
@@ -190,6 +201,7 @@ class RunFolder:
             ckpt.save(self.ckdir, carry, evaluation, 0, self.keep)
         frame = None
         if trainer.task.layout is not None:
+            # matplotlib, imported by a run that draws frames only (kept off the CLI's start-up and sweep planning)
             from ucgr.runs.frames import curriculum_frame
 
             frames = self.path / "curriculum"

@@ -11,13 +11,15 @@ cell that was interrupted resumes from its last checkpoint; a failed cell is rec
 ``error.txt`` holds the traceback) and the others go on. A cell whose run stopped on a full disk is
 ``stopped`` (reason ``disk full``), not failed: the sweep stops there (DiskFull, exit code 4)
 and resumes that cell when started again. ``OUT/sweep.json`` is the plan and ``OUT/status.json``
-the state of every cell.
+the state of every cell. What a sweep says goes to the ``ucgr.sweep`` loggers.
 """
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import json
+import logging
 import os
 import shutil
 import time
@@ -26,11 +28,15 @@ from pathlib import Path
 from typing import Callable, Sequence
 
 from ucgr.training.cache import fast_compile_vars
-from ucgr.sweep.launch.cell import DONE, cell_state, environ
+from ucgr.sweep import launch, suites
+from ucgr.sweep.launch.cell import cell_state, environ
 from ucgr.runs import files as rundir
+from ucgr.runs.files import DONE  # noqa: F401  (sw.DONE: a finished cell's marker, for callers)
 from ucgr.envs import registry as tasks
-from ucgr.config import Config, EVAL_SETS, SETTINGS, from_dict, validate
+from ucgr.config import Config, EVAL_SETS, SETTINGS, from_dict, load_config_file, validate
 from ucgr.errors import ConfigError, DiskFull, SweepFailed, closest
+
+log = logging.getLogger(__name__)
 
 # Settings a sweep controls itself: not allowed in --set.
 _RESERVED = {"method", "env", "goal", "seed", "run_dir"}
@@ -83,8 +89,6 @@ def expand(tasks: Sequence[str], methods: Sequence[str], goals: Sequence[str] = 
     grid = {k.replace("-", "_"): list(v) for k, v in (grid or {}).items()}
     for k in list(base) + list(grid):
         if k not in SETTINGS:
-            from ucgr.errors import closest
-
             raise ConfigError(f"unknown setting '{k}'{closest(k, SETTINGS)}")
         if k in _RESERVED:
             raise ConfigError(f"setting '{k}' is set by the sweep itself (use the sweep's own options)")
@@ -129,8 +133,6 @@ def expand(tasks: Sequence[str], methods: Sequence[str], goals: Sequence[str] = 
 def suite_cells(suite: str, scale: str, *, tasks=None, methods=None, goals=None, seeds: int | None = None,
                 overrides: dict | None = None, grid: dict | None = None, check: bool = True, seed0: int = 0):
     """The cells of a named suite at a scale (optionally restricted to some of its tasks, methods, goals)."""
-    from ucgr.sweep import suites
-
     s = suites.get(suite)
     if scale not in suites.SCALES:
         raise ConfigError(f"unknown scale '{scale}'; scales: {', '.join(suites.SCALES)}")
@@ -182,24 +184,50 @@ class Status:
         os.replace(tmp, self.path)
 
 
+class _Echo(logging.Handler):
+    """Each line handed to a caller's own function."""
+
+    def __init__(self, echo: Callable[[str], None]):
+        super().__init__()
+        self.echo = echo
+
+    def emit(self, record):
+        self.echo(record.getMessage())
+
+
+@contextlib.contextmanager
+def _lines_to(echo: Callable[[str], None] | None):
+    """The ``ucgr.sweep`` loggers' lines handed to ``echo`` alone for the duration (where given)."""
+    if echo is None:
+        yield
+        return
+    sweep_log, handler = logging.getLogger("ucgr.sweep"), _Echo(echo)
+    propagate, sweep_log.propagate = sweep_log.propagate, False
+    sweep_log.addHandler(handler)
+    try:
+        yield
+    finally:
+        sweep_log.removeHandler(handler)
+        sweep_log.propagate = propagate
+
+
 def run_sweep(cells: list[Cell], out: str | os.PathLike, *, jobs: int = 1, fast: bool = False,
-              progress: bool = True, echo: Callable[[str], None] = print, launcher=None) -> dict:
+              progress: bool = True, echo: Callable[[str], None] | None = None, launcher=None) -> dict:
     """Train every cell not yet finished, with ``launcher`` (``ucgr.sweep.launch``; default: local, ``jobs``
     at once). Returns ``{cell name: outcome}``; raises SweepFailed at the end if any cell failed (after
-    all the others ran)."""
-    from ucgr.sweep import launch
-
+    all the others ran). Its lines go to the ``ucgr.sweep`` loggers, or to ``echo`` alone where given."""
     launcher = launcher or launch.make("local", jobs=jobs, fast=fast, progress=progress)
     # XLA reads its flags when a process starts JAX: worker processes start with the quick-compile
     # ones, and so does this one if it has not run JAX yet (``ucgr sweep --jobs 1``).
-    with environ(fast_compile_vars() if fast else {}):
+    with environ(fast_compile_vars() if fast else {}), _lines_to(echo):
         try:
-            return _run_sweep(cells, out, launcher, echo)
+            return _run_sweep(cells, out, launcher)
         finally:
             getattr(launcher, "close", lambda: None)()
 
 
-def _run_sweep(cells, out, launcher, echo) -> dict:
+def _run_sweep(cells, out, launcher) -> dict:
+    # JAX (the run folder's checkpoints), kept off planning a sweep
     from ucgr.runs.folder import writable_dir
 
     out = writable_dir(out, "sweep folder")
@@ -215,15 +243,15 @@ def _run_sweep(cells, out, launcher, echo) -> dict:
             raise ConfigError(f"cell {c.name} in {out} was run with other settings; use another --out or remove "
                               f"{d}")
         if state == "done":
-            echo(f"skip {c.name}: finished already")
+            log.info(f"skip {c.name}: finished already")
             outcome[c.name] = {"state": "done", "skipped": True}
-            status.set(c.name, **{**json.loads((d / DONE).read_text()), "state": "done"})
+            status.set(c.name, **{**rundir.read_done(d), "state": "done"})
             continue
         if state == "stale":
             shutil.rmtree(d)  # started but nothing to resume from: start again cleanly
         todo.append((c, state == "partial"))
     n_skip = len(cells) - len(todo)
-    echo(f"sweep: {len(cells)} cells ({n_skip} finished already, {len(todo)} to run) in {out}")
+    log.info(f"sweep: {len(cells)} cells ({n_skip} finished already, {len(todo)} to run) in {out}")
     t_start = time.perf_counter()
 
     def finished(i, c, info):
@@ -232,22 +260,22 @@ def _run_sweep(cells, out, launcher, echo) -> dict:
         if info["state"] == "done":
             fm = info.get("final_mean", {})
             sets = " ".join(f"{s} {fm.get(f'{s}/success', float('nan')):.2f}" for s in c.eval_sets)
-            echo(f"[{i}/{len(todo)}] done {c.name} in {info['wall_time']:.0f}s (success {sets})")
+            log.info(f"[{i}/{len(todo)}] done {c.name} in {info['wall_time']:.0f}s (success {sets})")
         elif info["state"] == "stopped":
-            echo(f"[{i}/{len(todo)}] stopped: disk full {c.name}: {info['error']}")
+            log.info(f"[{i}/{len(todo)}] stopped: disk full {c.name}: {info['error']}")
             # The other cells would need the same disk: the sweep stops here, and resumes this cell when
             # it is started again.
             raise DiskFull(f"sweep stopped: disk full during cell {c.name} (its last good checkpoint and metrics "
                            f"rows are kept); free space, then run the same ucgr sweep command again to resume it")
         else:
-            echo(f"[{i}/{len(todo)}] FAILED {c.name}: {info['error']} (traceback in {out / c.name / 'error.txt'})")
+            log.info(f"[{i}/{len(todo)}] FAILED {c.name}: {info['error']} (traceback in {out / c.name / 'error.txt'})")
 
-    launcher.run(todo, out, finished, status, echo)
+    launcher.run(todo, out, finished, status)
     wall = time.perf_counter() - t_start
     failed = [n for n, v in outcome.items() if v["state"] == "failed"]
     done = len(outcome) - len(failed)
-    echo(f"sweep: {done} of {len(cells)} cells finished ({n_skip} skipped as finished already), "
-         f"{len(failed)} failed, in {wall:.0f}s")
+    log.info(f"sweep: {done} of {len(cells)} cells finished ({n_skip} skipped as finished already), "
+             f"{len(failed)} failed, in {wall:.0f}s")
     (out / "sweep_summary.json").write_text(json.dumps({"wall_time": wall, "cells": len(cells), "skipped": n_skip,
                                                   "failed": failed}, indent=2) + "\n")
     if failed:
@@ -278,8 +306,6 @@ def _split(values) -> list[str]:
 def plan(suite, scale, envs_, methods, goals, seeds, first_seed, sets, config_file, out, jobs, fast_compile):
     """``ucgr sweep``'s arguments as (cells, fast compile, jobs, OUT): a suite's grid, or one of
     ``--env/--method/--goal/--set`` (a ``--set`` of several values is one more grid axis)."""
-    from ucgr.config import load_config_file
-
     grid = _parse_set(sets)
     single = {k: v[0] for k, v in grid.items() if len(v) == 1}
     grid = {k: v for k, v in grid.items() if len(v) > 1}

@@ -24,7 +24,7 @@ class CellSize(NamedTuple):
 def cell_size(cfg, seeds) -> CellSize:
     # JAX, off the path of planning a sweep (``ucgr sweep`` without --dry-run sizes nothing)
     from ucgr.runs import checkpoint as ckpt
-    from ucgr.training.chunks import state_bytes
+    from ucgr.training.driver import state_bytes
     from ucgr.training.restore import carry_shapes
 
     trainer, like = carry_shapes(cfg, seeds)

@@ -7,6 +7,7 @@ interleaved so that load from elsewhere on the machine hits them alike.
 
 from __future__ import annotations
 
+import logging
 import resource
 import time
 from typing import Sequence
@@ -14,8 +15,11 @@ from typing import Sequence
 import jax
 import jax.numpy as jnp
 
-from ucgr.config import Config, ratio_text, validate
+from ucgr.config import PAPER_STEPS_PER_UPDATE, Config, paper_updates_per_round, ratio_text, validate
 from ucgr.crl import buffer as replay
+from ucgr.training.trainer import make_train
+
+log = logging.getLogger(__name__)
 
 
 def _timed(fn, state, reps_state):
@@ -50,8 +54,6 @@ class _Case:
 
 
 def _cases(cfg: Config, rounds: int, seeds: Sequence[int], parts: bool):
-    from ucgr.training.trainer import make_train
-
     tr = make_train(cfg)
     cfg = tr.cfg   # with the action space's defaults filled in
     cases = []
@@ -103,8 +105,6 @@ def _cases(cfg: Config, rounds: int, seeds: Sequence[int], parts: bool):
 
 def _paper_text(cfg: Config) -> str:
     """Whether ``cfg``'s (resolved) ratio is the paper's, and if not the flag that gives it."""
-    from ucgr.config import PAPER_STEPS_PER_UPDATE, paper_updates_per_round
-
     if cfg.steps_per_round / cfg.updates_per_round == PAPER_STEPS_PER_UPDATE:
         return "the paper's ratio (JaxGCRL's)"
     return (f"the paper's 1 per {PAPER_STEPS_PER_UPDATE} is --updates-per-round "
@@ -120,8 +120,9 @@ def peak_memory() -> dict:
 
 
 def bench(cfg: Config, methods: Sequence[str] | None = None, seeds: Sequence[int] = (1,), rounds: int = 8,
-          reps: int = 5, parts: bool = True, echo=print) -> dict:
-    """Measure ``methods`` (default: cfg.method) at otherwise identical settings."""
+          reps: int = 5, parts: bool = True) -> dict:
+    """Measure ``methods`` (default: cfg.method) at otherwise identical settings; each figure is also
+    said on the ``ucgr.training.bench`` logger."""
     methods = list(methods or [cfg.method])
     all_cases, results = [], {"config": validate(cfg).to_dict(), "device": str(jax.devices()[0]),
                                "rounds_per_call": rounds, "rounds_per_eval": cfg.rounds_per_eval, "methods": {}}
@@ -130,9 +131,9 @@ def bench(cfg: Config, methods: Sequence[str] | None = None, seeds: Sequence[int
         results["methods"][m] = {"init_and_prefill_s": init_s,
                                  "env_steps_per_update": resolved.steps_per_round / resolved.updates_per_round,
                                  "updates_per_round": resolved.updates_per_round}
-        echo(f"{m}: {ratio_text(resolved)}; {_paper_text(resolved)}")
+        log.info(f"{m}: {ratio_text(resolved)}; {_paper_text(resolved)}")
         all_cases += cases
-        echo(f"compiled {m}: " + ", ".join(f"{c.name.split('/', 1)[1]} {c.compile_s:.1f}s" for c in cases))
+        log.info(f"compiled {m}: " + ", ".join(f"{c.name.split('/', 1)[1]} {c.compile_s:.1f}s" for c in cases))
     for _ in range(reps):
         for c in all_cases:
             c.once()
@@ -142,37 +143,37 @@ def bench(cfg: Config, methods: Sequence[str] | None = None, seeds: Sequence[int
     results["memory"] = peak_memory()
     for m, r in results["methods"].items():
         if "acting" in r:
-            echo(f"{m:5s} random actions {r['random_acting']['per_sec']:>12,.0f} env steps/s "
-                 f"({cfg.n_envs} envs, with auto-reset and buffer inserts)")
-            echo(f"{m:5s} acting alone   {r['acting']['per_sec']:>12,.0f} env steps/s")
+            log.info(f"{m:5s} random actions {r['random_acting']['per_sec']:>12,.0f} env steps/s "
+                     f"({cfg.n_envs} envs, with auto-reset and buffer inserts)")
+            log.info(f"{m:5s} acting alone   {r['acting']['per_sec']:>12,.0f} env steps/s")
             u = r["updates"]
-            echo(f"{m:5s} updates alone  {u['per_sec']:>12,.1f} updates/s (batch {cfg.batch_size}; "
-                 f"{u['flops_each'] / 1e6:.0f} MFLOP each, {u['flops_each'] * u['per_sec'] / 1e9:.1f} GFLOP/s)")
+            log.info(f"{m:5s} updates alone  {u['per_sec']:>12,.1f} updates/s (batch {cfg.batch_size}; "
+                     f"{u['flops_each'] / 1e6:.0f} MFLOP each, {u['flops_each'] * u['per_sec'] / 1e9:.1f} GFLOP/s)")
             # Where a training round's time goes, from the parts' rates.
             t = r[f"train/seeds={seeds[0]}"]["per_sec"] / seeds[0]
             steps_per_round = r["env_steps_per_update"] * r["updates_per_round"]
             share = {"updates": r["updates_per_round"] / u["per_sec"] * t / steps_per_round,
                      "acting": t / r["acting"]["per_sec"]}
             r["round_shares"] = share
-            echo(f"{m:5s} of a training round's time, updates alone take {100 * share['updates']:.0f}%, acting "
-                 f"alone {100 * share['acting']:.0f}% (timed apart, so the two need not sum to 100%)")
+            log.info(f"{m:5s} of a training round's time, updates alone take {100 * share['updates']:.0f}%, acting "
+                     f"alone {100 * share['acting']:.0f}% (timed apart, so the two need not sum to 100%)")
             ev = r["evaluate"]["median_s"]
             interval = results["rounds_per_eval"] * cfg.steps_per_round / r[f"train/seeds={seeds[0]}"]["per_sec"] * seeds[0]
-            echo(f"{m:5s} one evaluation {ev:>12.3f} s ({100 * ev / (ev + interval):.1f}% of an evaluation interval)")
+            log.info(f"{m:5s} one evaluation {ev:>12.3f} s ({100 * ev / (ev + interval):.1f}% of an evaluation interval)")
         base = None
         for n in seeds:
             t = r[f"train/seeds={n}"]
             base = base or t["per_sec"]
-            echo(f"{m:5s} training, {n} seed{'s' if n > 1 else ' '} {t['per_sec']:>10,.0f} env steps/s in all"
-                 f" ({t['per_sec'] / base:.2f}x one seed; compile {t['compile_s']:.1f}s)")
+            log.info(f"{m:5s} training, {n} seed{'s' if n > 1 else ' '} {t['per_sec']:>10,.0f} env steps/s in all"
+                     f" ({t['per_sec'] / base:.2f}x one seed; compile {t['compile_s']:.1f}s)")
     if "crl" in results["methods"] and len(methods) > 1:
         ref = results["methods"]["crl"]["train/seeds=1"]["per_sec"]
         for m in methods:
             if m != "crl":
                 ratio = results["methods"][m]["train/seeds=1"]["per_sec"] / ref
                 results["methods"][m]["ratio_to_crl"] = ratio
-                echo(f"{m}/crl training throughput = {ratio:.3f}")
+                log.info(f"{m}/crl training throughput = {ratio:.3f}")
     mem = results["memory"]
-    echo("peak memory: host RSS {:.0f} MiB".format(mem["host_peak_rss_mib"]) +
-         (f", device {mem['device_peak_mib']:.0f} MiB" if "device_peak_mib" in mem else ""))
+    log.info("peak memory: host RSS {:.0f} MiB".format(mem["host_peak_rss_mib"]) +
+             (f", device {mem['device_peak_mib']:.0f} MiB" if "device_peak_mib" in mem else ""))
     return results

@@ -1,5 +1,6 @@
-"""The paper's three metrics over parallel evaluation episodes (DESIGN.md, "Metrics"), and the record
-of when each evaluation goal was first achieved in training."""
+"""The paper's three metrics over parallel evaluation episodes (DESIGN.md, "Metrics"), the keys that
+keep evaluation layouts apart from training ones, and the record of when each evaluation goal was
+first achieved in training."""
 
 from __future__ import annotations
 
@@ -23,14 +24,32 @@ def episode_metrics(success, distance):
     }
 
 
+def layout_keys(keys, evaluation: bool):
+    """``keys`` (..., 2) as the reset keys of a task that draws a layout per episode: the low bit of
+    each key's last word cleared for training, set for evaluation. The two sets of keys are
+    disjoint, so no evaluation episode's layout is drawn from a key any training episode used."""
+    typed = jax.dtypes.issubdtype(keys.dtype, jax.dtypes.prng_key)
+    data = jax.random.key_data(keys) if typed else keys
+    word = data[..., -1]
+    word = word | jnp.uint32(1) if evaluation else word & jnp.uint32(0xFFFFFFFE)
+    data = data.at[..., -1].set(word)
+    return jax.random.wrap_key_data(data) if typed else data
+
+
 def rollout(task, policy, goals, key):
     """Run one full episode (task.episode_length steps) per goal; policy(obs, goals, key) -> actions.
 
+    On a task that is a distribution of layouts (``task.drawn``) each episode runs on a layout drawn
+    from an evaluation key (``layout_keys``) and is commanded its own evaluation goal
+    (``task.episode_goal``): ``goals`` (N, D) then only gives the number of episodes.
     Returns per-step arrays (T, N): success, x-y distance, and full-state distance (or x-y again).
     Episodes never end early: goal maintenance counts the whole episode.
     """
     k_reset, k_act = jax.random.split(key)
-    env = jax.vmap(task.reset)(jax.random.split(k_reset, goals.shape[0]))
+    keys = jax.random.split(k_reset, goals.shape[0])
+    env = jax.vmap(task.reset)(layout_keys(keys, evaluation=True) if task.drawn else keys)
+    if task.drawn:
+        goals = jax.vmap(task.episode_goal)(env)
 
     def step(env, k):
         env, _ = jax.vmap(task.step)(env, policy(env.obs, goals, k))
@@ -41,6 +60,21 @@ def rollout(task, policy, goals, key):
 
     _, out = jax.lax.scan(step, env, jax.random.split(k_act, task.episode_length))
     return out
+
+
+def policy_metrics(task, policies: dict, sets, goals, n: int, key) -> dict:
+    """``{set}/{metric}{suffix}`` of each policy (``{suffix: policy}``) over ``n`` episodes per set, the
+    sets' goals one after another in ``goals`` (len(sets) * n, D)."""
+    metrics = {}
+    for suffix, policy in policies.items():
+        succ, dist, full = rollout(task, policy, goals, key)
+        for i, s in enumerate(sets):
+            sl = slice(i * n, (i + 1) * n)
+            for k, v in episode_metrics(succ[:, sl], dist[:, sl]).items():
+                metrics[f"{s}/{k}{suffix}"] = v
+            if task.full_distance is not None:
+                metrics[f"{s}/full_distance{suffix}"] = jnp.mean(full[:, sl])
+    return metrics
 
 
 def goal_diversity(goals, valid):

@@ -1,4 +1,5 @@
-"""Sharding a run over local devices, and joining several hosts.
+"""Sharding a run over the local devices of one machine (many machines: ``ucgr sweep --launcher
+ray|slurm``, one cell per device; docs/cluster.md).
 
 Environments (and everything laid out per environment: env states, commanded goals, the replay
 buffer's env axis) are split over a one-axis mesh ``env``; parameters, optimiser states and the
@@ -14,14 +15,14 @@ import jax
 from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 import numpy as np
 
+from ucgr.errors import ConfigError
+
 AXIS = "env"
 
 
 def make_mesh(n_devices: int) -> Mesh:
     devs = jax.devices()
     if n_devices > len(devs):
-        from ucgr.errors import ConfigError
-
         raise ConfigError(f"devices ({n_devices}) is more than the {len(devs)} available ({devs[0].platform})")
     return Mesh(np.asarray(devs[:n_devices]), (AXIS,))
 
@@ -64,17 +65,7 @@ def placement(cfg):
     if n == 1:
         return (lambda batch: batch), (lambda carry: carry)
     if cfg.n_envs % n or cfg.batch_size % n:
-        from ucgr.errors import ConfigError
-
         raise ConfigError(f"num_envs ({cfg.n_envs}) and batch_size ({cfg.batch_size}) must be divisible by "
                           f"the {n} devices")
     mesh = make_mesh(n)
     return batch_constraint(mesh), lambda carry: jax.device_put(carry, carry_shardings(carry, mesh, seed_axis=True))
-
-
-def init_distributed(coordinator: str | None = None, num_processes: int | None = None,
-                     process_id: int | None = None):
-    """Join a multi-host run (``jax.distributed``); with no arguments, read the cluster's environment."""
-    kw = {k: v for k, v in (("coordinator_address", coordinator), ("num_processes", num_processes),
-                            ("process_id", process_id)) if v is not None}
-    jax.distributed.initialize(**kw)

@@ -12,7 +12,7 @@ import jax
 from ucgr.errors import ConfigError
 from ucgr.runs import checkpoint as ckpt
 from ucgr.runs.files import read_run, saved_config
-from ucgr.training.chunks import seed_keys
+from ucgr.training.driver import seed_keys
 from ucgr.training.trainer import make_train
 
 

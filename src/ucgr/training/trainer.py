@@ -24,25 +24,17 @@ import numpy as np
 
 from ucgr import envs
 from ucgr.training import diagnostics
-from ucgr.training.diagnostics import CMD_LOG
+from ucgr.training.diagnostics import CmdLog  # noqa: F401  (the carry's record of commands)
 from ucgr.training import evaluate as evaluation
 from ucgr.config import Config, resolved, validated
 from ucgr.crl import buffer as replay
 from ucgr.crl.learner import Learner, LearnerState
 from ucgr import goals as goals_lib
 
-
-
-class CmdLog(NamedTuple):
-    goals: jax.Array      # (CMD_LOG, D) ring of recently commanded goals
-    ptr: jax.Array        # () int32
-    count: jax.Array      # () int32, commands since the last evaluation
-    dist_sum: jax.Array   # () sum of |goal_xy - start_xy|
-    dist_sq: jax.Array    # () sum of squares
-    ended: jax.Array      # () commands that ended (episode end, or replaced under on_reach=next)
-    ended_reached: jax.Array  # () of those, the ones whose goal was achieved while commanded
-    steps: jax.Array      # () training steps (all envs)
-    at_goal_steps: jax.Array  # () of those, steps on a commanded goal already achieved before the step
+class Episode(NamedTuple):
+    """Where each episode runs on a layout of its own (``Task.drawn``): what the loop keeps of it."""
+    goal: jax.Array       # (E, D) its evaluation goal (Task.episode_goal of its start)
+    start_xy: jax.Array   # (E, 2) its start, for the commanded goals' distance from it
 
 
 class Carry(NamedTuple):
@@ -60,8 +52,9 @@ class Carry(NamedTuple):
     key: jax.Array
     env_steps: jax.Array  # () int32 environment steps so far (all envs)
     visited: jax.Array    # (cells,) bool: goal cells some achieved goal has visited
-    cmd: CmdLog
+    cmd: diagnostics.CmdLog
     stats: dict           # sums of update metrics since the last evaluation, and "n"
+    episode: Any          # Episode of each env where layouts are drawn (Task.drawn), else None
 
 
 class Trainer:
@@ -73,6 +66,8 @@ class Trainer:
         self.cfg = cfg = resolved(cfg, task.discrete)   # the action space's defaults filled in
         self.learner = Learner(cfg, task)
         self.strategy = goals_lib.make(cfg, task, self.learner)
+        # crl on a distribution of layouts commands each env its own episode's evaluation goal
+        self.per_episode = task.drawn and getattr(self.strategy, "per_episode", False)
         self.cap = replay.capacity_steps(cfg.buffer_size, cfg.num_envs, cfg.unroll_length)
         self.rounds_per_eval = cfg.rounds_per_eval
         self.total_rounds = self.rounds_per_eval * cfg.num_evals
@@ -124,9 +119,19 @@ class Trainer:
         return d
 
     def _empty_cmd(self):
-        z = jnp.zeros((), jnp.float32)
-        return CmdLog(jnp.zeros((CMD_LOG, self.task.goal_dim), jnp.float32), jnp.zeros((), jnp.int32),
-                      jnp.zeros((), jnp.int32), z, z, z, z, z, z)
+        return diagnostics.empty_cmd(self.task.goal_dim, self.task.drawn)
+
+    def _reset(self, key, n: int):
+        """``n`` fresh training episodes (where layouts are drawn: from training keys only)."""
+        keys = jax.random.split(key, n)
+        return jax.vmap(self.task.reset)(evaluation.layout_keys(keys, evaluation=False) if self.task.drawn else keys)
+
+    def _episode(self, env):
+        """The Episode record of fresh ``env`` states (None where layouts are not drawn)."""
+        task = self.task
+        if not task.drawn:
+            return None
+        return Episode(jax.vmap(task.episode_goal)(env), task.goal_xy(jax.vmap(task.goal_of)(env.obs)))
 
     # ------------------------------------------------------------------ acting
     def rollout(self, c: Carry, pending, key, learning) -> Carry:
@@ -136,16 +141,18 @@ class Trainer:
         An env takes ``pending`` (its next commanded goal) when its episode restarts, and under
         ``on_reach=next`` also as soon as it achieves its current goal (once a round: ``pending`` is
         drawn once a round). Under ``on_reach=explore`` each step spent at the commanded goal adds
-        ``go_explore`` to the env's random-action probability until its next goal (Pitis et al.)."""
+        ``go_explore`` to the env's random-action probability until its next goal (Pitis et al.).
+        Where layouts are drawn (``Task.drawn``), each new episode's layout comes from a training key
+        and crl commands that episode's own evaluation goal in place of ``pending``."""
         cfg, task = self.cfg, self.task
         E, T = cfg.num_envs, task.episode_length
-        v_step, v_reset, v_goal_of = jax.vmap(task.step), jax.vmap(task.reset), jax.vmap(task.goal_of)
+        v_step, v_goal_of = jax.vmap(task.step), jax.vmap(task.goal_of)
         v_success = jax.vmap(task.success)
         explore = cfg.on_reach == "explore"
         learn = jnp.asarray(learning, bool)
 
         def step(s, k):
-            env, t, ep_id, goal, reached, at_goal, consumed, took, visited, cmd, first_found, steps = s
+            env, t, ep_id, goal, reached, at_goal, consumed, took, visited, cmd, first_found, steps, episode = s
             k_act, k_reset, k_eps, k_rand = jax.random.split(k, 4)
             if learning is False:
                 action = self.learner.random_action(k_rand, E)
@@ -167,53 +174,55 @@ class Trainer:
             # on_reach=next: a reached goal is replaced by this round's proposal at once (the episode goes on)
             switch = (at & ~consumed & learn & ~done) if cfg.on_reach == "next" else jnp.zeros(E, bool)
             change = done | switch
-            fresh = v_reset(jax.random.split(k_reset, E))
-            env2 = jax.tree.map(lambda a, b: jnp.where(done.reshape((-1,) + (1,) * (a.ndim - 1)), a, b), fresh, nxt)
-            goal2 = jnp.where(change[:, None], pending, goal)
-            now_reached = reached | at
+            fresh = self._reset(k_reset, E)
+            where_done = lambda a, b: jnp.where(done.reshape((-1,) + (1,) * (a.ndim - 1)), a, b)
+            env2 = jax.tree.map(where_done, fresh, nxt)
             counted = learn.astype(jnp.float32)
-            cmd = self._log_commands(cmd, change, pending)
+            if episode is None:
+                hit = jnp.any(self._at_goals(nxt.obs, self.found_goals), axis=0)
+                commanded, start_xy, reach = pending, self.start_xy, None
+            else:   # each episode has its own evaluation goal: found where an env is at its own
+                at_eval = v_success(nxt.obs, episode.goal).astype(bool)
+                hit = jnp.any(at_eval)[None]
+                cmd = cmd._replace(eval_steps=cmd.eval_steps + counted * jnp.sum(at_eval))
+                episode = jax.tree.map(where_done, self._episode(fresh), episode)
+                commanded = episode.goal if self.per_episode else pending
+                start_xy = episode.start_xy
+                reach = jnp.ones(E, bool) if task.reachable is None else jax.vmap(task.reachable)(env2, commanded)
+            goal2 = jnp.where(change[:, None], commanded, goal)
+            now_reached = reached | at
+            dist = jnp.linalg.norm(task.goal_xy(commanded) - start_xy, axis=-1)
+            cmd = diagnostics.log_commands(cmd, change, commanded, dist, reach)
             cmd = cmd._replace(
                 ended=cmd.ended + counted * jnp.sum(change),
                 ended_reached=cmd.ended_reached + counted * jnp.sum(change & now_reached),
                 steps=cmd.steps + counted * E,
                 at_goal_steps=cmd.at_goal_steps + counted * jnp.sum(at & reached))
             visited = visited.at[self._cell_index(task.goal_xy(next_goal))].set(True)
-            hit = jnp.any(self._at_goals(nxt.obs, self.found_goals), axis=0)
             first_found = jnp.where((first_found < 0) & hit, steps + E, first_found)
             out = (env.obs, action, next_goal, ep_id)
             s2 = (env2, jnp.where(done, 0, t1), ep_id + done, goal2,
                   jnp.where(change, False, now_reached), jnp.where(change, 0, at_goal + at),
-                  consumed | switch, took | change, visited, cmd, first_found, steps + E)
+                  consumed | switch, took | change, visited, cmd, first_found, steps + E, episode)
             return s2, out
 
         keys = jax.random.split(key, cfg.unroll_length)
         s0 = (c.env, c.t, c.ep_id, c.goal, c.reached, c.at_goal, jnp.zeros(E, bool), jnp.zeros(E, bool), c.visited,
-              c.cmd, c.first_found, c.env_steps)
-        (env, t, ep_id, goal, reached, at_goal, _, took, visited, cmd, first_found, steps), (obs, act, ng, eid) = \
-            jax.lax.scan(step, s0, keys)
+              c.cmd, c.first_found, c.env_steps, c.episode)
+        (env, t, ep_id, goal, reached, at_goal, _, took, visited, cmd, first_found, steps, episode), \
+            (obs, act, ng, eid) = jax.lax.scan(step, s0, keys)
         buf = replay.insert(c.buffer, obs, act, ng, eid)
         commands = c.commands + jnp.stack([cmd.ended - c.cmd.ended, cmd.ended_reached - c.cmd.ended_reached])
         return c._replace(env=env, t=t, ep_id=ep_id, goal=goal, reached=reached, at_goal=at_goal, buffer=buf,
                           visited=visited, cmd=cmd, commands=commands, first_found=first_found, env_steps=steps,
-                          strat=self.strategy.taken(c.strat, took))
-
-    def _log_commands(self, cmd: CmdLog, done, pending):
-        xy = self.task.goal_xy(pending)
-        dist = jnp.linalg.norm(xy - self.start_xy, axis=-1)
-        slot = jnp.where(done, (cmd.ptr + jnp.cumsum(done) - 1) % CMD_LOG, CMD_LOG)
-        goals = cmd.goals.at[slot].set(pending, mode="drop")
-        n = jnp.sum(done)
-        return cmd._replace(goals=goals, ptr=(cmd.ptr + n) % CMD_LOG, count=cmd.count + n,
-                            dist_sum=cmd.dist_sum + jnp.sum(jnp.where(done, dist, 0.0)),
-                            dist_sq=cmd.dist_sq + jnp.sum(jnp.where(done, dist ** 2, 0.0)))
+                          strat=self.strategy.taken(c.strat, took), episode=episode)
 
     # ------------------------------------------------------------------ pieces
     def fresh(self, key) -> Carry:
         """Fresh learner, envs and buffer (no experience yet)."""
         cfg, task = self.cfg, self.task
         k_learn, k_env, k_strat, k_run = jax.random.split(key, 4)
-        env = jax.vmap(task.reset)(jax.random.split(k_env, cfg.num_envs))
+        env = self._reset(k_env, cfg.num_envs)
         start_goals = jax.vmap(task.goal_of)(env.obs)
         strat = self.strategy.init(k_strat, start_goals)
         E = cfg.num_envs
@@ -230,7 +239,8 @@ class Trainer:
             buffer=replay.init(self.cap, cfg.num_envs, task.obs_dim, task.goal_dim, task.action_dim, task.discrete,
                                task.obs_levels, task.goal_levels),
             strat=strat, key=k_run, env_steps=jnp.zeros((), jnp.int32),
-            visited=jnp.zeros(self.num_cells, bool), cmd=self._empty_cmd(), stats=self._zero_stats())
+            visited=jnp.zeros(self.num_cells, bool), cmd=self._empty_cmd(), stats=self._zero_stats(),
+            episode=self._episode(env))
 
     def prefill(self, c: Carry) -> Carry:
         """The random-policy prefill (Algorithm 1, line 2): ``prefill_rounds`` rounds without
@@ -244,7 +254,7 @@ class Trainer:
         cfg = self.cfg
         key, k_warm, k_sel = jax.random.split(c.key, 3)
         strat = self.strategy.warm(c.strat, c.buffer, c.learner, k_warm)
-        goal = self.strategy.propose(strat, k_sel, cfg.num_envs)
+        goal = c.episode.goal if self.per_episode else self.strategy.propose(strat, k_sel, cfg.num_envs)
         E = cfg.num_envs
         return c._replace(key=key, strat=strat, goal=goal, cmd=self._empty_cmd(), reached=jnp.zeros(E, bool),
                           at_goal=jnp.zeros(E, jnp.int32))
@@ -309,15 +319,8 @@ class Trainer:
         # The curriculum's picture first: it reads the carry as training left it, as the rollouts do.
         curriculum, picture = diagnostics.curriculum(self, c, k_pic)
         policies = {suffix: self._eval_policy(c, kind) for suffix, kind in self.eval_policies.items()}
-        metrics = {}
-        for suffix, policy in policies.items():
-            succ, dist, full = evaluation.rollout(task, policy, goals, k_eval)
-            for i, s in enumerate(sets):
-                sl = slice(i * n, (i + 1) * n)
-                for k, v in evaluation.episode_metrics(succ[:, sl], dist[:, sl]).items():
-                    metrics[f"{s}/{k}{suffix}"] = v
-                if task.full_distance is not None:
-                    metrics[f"{s}/full_distance{suffix}"] = jnp.mean(full[:, sl])
+        # where layouts are drawn, each episode's own goal on a layout of an evaluation key (rollout)
+        metrics = evaluation.policy_metrics(task, policies, sets, goals, n, k_eval)
         if one_set:
             metrics |= {"hard/" + k[len("easy/"):]: v for k, v in list(metrics.items())}
         nu = jnp.maximum(c.stats["n"], 1.0)
@@ -329,10 +332,7 @@ class Trainer:
             for k in ("eval_goal_found", "eval_goals_ever"):
                 metrics[f"curriculum/{k}_hard"] = metrics[f"curriculum/{k}_easy"]
         metrics["env_steps"] = c.env_steps
-        z = jnp.zeros((), jnp.float32)
-        c = c._replace(key=key, stats=self._zero_stats(),
-                       cmd=c.cmd._replace(count=jnp.zeros((), jnp.int32), dist_sum=z, dist_sq=z, ended=z,
-                                          ended_reached=z, steps=z, at_goal_steps=z))
+        c = c._replace(key=key, stats=self._zero_stats(), cmd=diagnostics.new_interval(c.cmd))
         return c, metrics, picture
 
     def _eval_policy(self, c: Carry, kind: str):

@@ -1,13 +1,13 @@
-"""Building a Navix task's one fixed layout, replaying actions through it, and its self-check.
+"""Building a Navix task's draw of ``layout_seed``, replaying actions through it, and its self-check.
 
 ``_build`` resets Navix once, derives the layout and the planner's world, plans the scripted
 solution, replays it through the real ``step`` and checks that it solves the task; the result is
-cached per (name, layout_seed). See docs/navix.md.
+cached per (name, layout_seed). Under ``navix_layouts=fixed`` that draw is the task's one layout;
+under ``random`` it is one draw among many (``ucgr.envs.navix.draws``). See docs/navix.md.
 """
 
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any, Optional
@@ -21,6 +21,7 @@ from ucgr.envs.navix.dynamics import (NavixState, _fix_initial, _import_navix, _
 from ucgr.envs.navix.features import _decoder
 from ucgr.envs.navix.planner import _World, _plan
 from ucgr.envs.navix.registry import DIRS, DONE, TAG_WALL, navix_id
+from ucgr.envs.navix.registry import family as navix_family
 
 
 @dataclass(frozen=True)
@@ -42,6 +43,9 @@ class _Built:
     plan: tuple
     solved_obs: np.ndarray
     replay: Any                   # compiled (REPLAY_CHUNK * k,) actions -> per-step (obs, terminated, t)
+    draw: Any                     # key -> (navix Timestep after _fix_initial, symbolic grid, obs), traceable
+    ball_name: Optional[str]      # the ball's entity name (KeyCorridor), else None
+    goal_name: Optional[str]      # the goal tile's entity name, else None
 
 
 REPLAY_CHUNK = 128
@@ -85,8 +89,25 @@ def _run_replay(fn, actions):
     return obs[:n], term[:n], t[:n]
 
 
-def _family(name):
-    return re.match(r"navix-(empty|fourrooms|doorkey|keycorridor)", name).group(1)
+def _world_of(ts, sym, ball_name, goal_name) -> _World:
+    """The planner's copy of one draw: a numpy Timestep (after ``_fix_initial``) and its symbolic grid."""
+    ents = ts.state.entities
+    doors = {}
+    if "door" in ents:
+        d = ents["door"]
+        for p, req, op in zip(_positions(d), np.asarray(d.requires).reshape(-1),
+                              np.asarray(d.open).reshape(-1)):
+            doors[(int(p[0]), int(p[1]))] = [bool(req != -1), bool(op == 1), int(req)]
+    has_key = "key" in ents
+    player = ents["player"]
+    return _World(
+        wall=np.asarray(sym)[..., 0] == TAG_WALL, doors=doors,
+        key=tuple(int(v) for v in _positions(ents["key"])[0]) if has_key else None,
+        key_id=int(np.asarray(ents["key"].id).reshape(-1)[0]) if has_key else -2,
+        ball=tuple(int(v) for v in _positions(ents[ball_name])[0]) if ball_name else None,
+        goal=tuple(int(v) for v in _positions(ents[goal_name])[0]) if goal_name else None,
+        pos=tuple(int(v) for v in _positions(player)[0]),
+        dir=int(np.asarray(player.direction).reshape(-1)[0]))
 
 
 @lru_cache(maxsize=None)
@@ -122,14 +143,8 @@ def _build(name: str, layout_seed: int) -> _Built:
         raise ValueError(f"{name} with layout_seed={layout_seed}: start and goal coincide; "
                          "use another layout_seed")
 
-    wall = sym[..., 0] == TAG_WALL
-    doors = {}
-    if "door" in ents:
-        d = ents["door"]
-        for p, req, op in zip(_positions(d), np.asarray(d.requires).reshape(-1),
-                              np.asarray(d.open).reshape(-1)):
-            doors[(int(p[0]), int(p[1]))] = [bool(req != -1), bool(op == 1), int(req)]
-    door_cells = tuple(sorted(doors))
+    world = _world_of(init_ts, sym, ball_name, goal_name)
+    wall, door_cells = world.wall, tuple(sorted(world.doors))
 
     # layout: '#' walls, 'R' start, 'G' reachable, '.' unreachable
     seen = np.zeros((H, W), bool)
@@ -148,13 +163,7 @@ def _build(name: str, layout_seed: int) -> _Built:
                             "G" if seen[r, c] else "." for c in range(W)))
     layout = Layout(name=f"{name}-seed{layout_seed}", grid=tuple(rows))
 
-    world = _World(
-        wall=wall, doors={k: list(v) for k, v in doors.items()},
-        key=tuple(int(v) for v in _positions(ents["key"])[0]) if has_key else None,
-        key_id=int(np.asarray(ents["key"].id).reshape(-1)[0]) if has_key else -2,
-        ball=tuple(int(v) for v in _positions(ents[ball_name])[0]) if ball_name else None,
-        goal=goal_cell, pos=start, dir=start_dir)
-    family = _family(name)
+    family = navix_family(name)
     plan = _plan(world, family)
 
     # jit-wrapped, the step is traced once per task and shape: the loop's prefill, training and
@@ -165,7 +174,8 @@ def _build(name: str, layout_seed: int) -> _Built:
     built = _Built(env=env, step=step, init_ts=init_ts, init_obs=init_obs, H=H, W=W, family=family,
                    door_cells=door_cells, has_key=has_key, has_ball=ball_name is not None,
                    goal_cell=goal_cell, start=start, start_dir=start_dir, layout=layout,
-                   plan=tuple(plan), solved_obs=solved_obs, replay=replay_fn)
+                   plan=tuple(plan), solved_obs=solved_obs, replay=replay_fn, draw=initial,
+                   ball_name=ball_name, goal_name=goal_name)
     # the replayed script must solve the task in the real dynamics
     sub = np.asarray(jax.jit(_decoder(built))(solved_obs))
     ok = sub[4] == 1.0 if family == "keycorridor" else tuple(sub[:2].astype(int)) == goal_cell

@@ -1,7 +1,8 @@
 """Reading an observation: the substate goal decoder and the networks' input codings.
 
-Everything is decoded from the observation vector alone (the player's tag, missing objects, door
-cells at fixed positions), so goals and features need no simulator state. See docs/navix.md.
+Everything is decoded from the observation vector alone (the player's tag, missing objects, and
+the doors: at the fixed draw's cells, or, where layouts are drawn, counted), so goals and features
+need no simulator state. See docs/navix.md.
 """
 
 from __future__ import annotations
@@ -14,9 +15,14 @@ from ucgr.envs.navix.registry import (CHANNEL_MAX, TAG_BALL, TAG_DOOR, TAG_FLOOR
                                       TAG_PLAYER, TAG_WALL)
 from ucgr.envs.spec import NAVIX_OBS
 
-def _decoder(b):
+def _decoder(b, drawn: bool = False):
     """obs (..., H*W*3) -> substate goal (..., 5 + n_doors), for the built layout ``b``
-    (``build._Built``: its H, W and door cells)."""
+    (``build._Built``: its H, W and door cells).
+
+    The door flags: each door's open flag at the fixed draw's cells, in row-major order; with
+    ``drawn`` (a new layout every episode, doors elsewhere in each) the number of open doors as a
+    thermometer, flag i set when more than i doors are open, which means the same in every layout.
+    A door the grid does not show is under the player, so open (the task's door count is fixed)."""
     H, W = b.H, b.W
     doors = b.door_cells
 
@@ -34,7 +40,12 @@ def _decoder(b):
         ball = (jnp.asarray(b.has_ball) & ~jnp.any(flat_tag == TAG_BALL, axis=-1))
         key, ball = key.astype(jnp.float32), ball.astype(jnp.float32)
         carry = jnp.stack([1.0 - key - ball, key, ball], axis=-1)
-        if doors:
+        if doors and drawn:
+            shown = jnp.sum(flat_tag == TAG_DOOR, axis=-1)
+            is_open = (flat_tag == TAG_DOOR) & (state.reshape(lead + (H * W,)) == 0)
+            n_open = jnp.sum(is_open, axis=-1) + len(doors) - shown
+            door_v = (n_open[..., None] > jnp.arange(len(doors))).astype(jnp.float32)
+        elif doors:
             opened = [((tag[..., r, c] == TAG_PLAYER) | ((tag[..., r, c] == TAG_DOOR) & (state[..., r, c] == 0)))
                       for r, c in doors]
             door_v = jnp.stack(opened, axis=-1).astype(jnp.float32)

@@ -7,9 +7,11 @@ holds MiniGrid's action set and Navix's symbolic ids (see docs/navix.md).
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 
-from ucgr.envs.spec import GOAL_SPACES, NAVIX_GOAL_INPUTS, NAVIX_GOALS  # noqa: F401  (one definition)
+from ucgr.envs.spec import GOAL_SPACES, NAVIX_GOAL_INPUTS, NAVIX_GOALS, NAVIX_LAYOUTS  # noqa: F401  (one definition)
 
 # MiniGrid action set (Navix's DEFAULT_ACTION_SET)
 LEFT, RIGHT, FORWARD, PICKUP, DROP, TOGGLE, DONE = range(7)
@@ -65,6 +67,13 @@ def default_episode_length(name: str) -> int:
 
 def description(name: str) -> str:
     return _spec(name)[2]
+
+
+def family(name: str) -> str:
+    """'empty', 'fourrooms', 'doorkey' or 'keycorridor'. Empty is one fixed map in Navix; the others'
+    resets draw a layout."""
+    _spec(name)
+    return re.match(r"navix-(empty|fourrooms|doorkey|keycorridor)", name).group(1)
 
 
 def _spec(name):

@@ -1,7 +1,10 @@
-"""``make_navix``: a built Navix layout as a :class:`~ucgr.envs.base.Task`.
+"""``make_navix``: a Navix task as a :class:`~ucgr.envs.base.Task`, on one fixed draw or on a new
+draw every episode.
 
-Assembles the goal spaces (substate, full), success, distance, the evaluation goal and the
-network input coding on top of :mod:`ucgr.envs.navix.build`. The rules are described in docs/navix.md.
+Assembles the goal spaces (substate, full), success, distance, the evaluation goal (the scripted
+solution's on a fixed draw, ``Task.episode_goal`` where layouts are drawn) and the network input
+coding on top of :mod:`ucgr.envs.navix.build` and :mod:`ucgr.envs.navix.draws`. The rules are
+described in docs/navix.md.
 """
 
 from __future__ import annotations
@@ -13,20 +16,26 @@ import jax.numpy as jnp
 import numpy as np
 
 from ucgr.envs.base import Task
+from ucgr.envs.navix import draws
 from ucgr.envs.navix.build import _build
 from ucgr.envs.navix.dynamics import NavixState
 from ucgr.envs.navix.features import (OBS_CODINGS, _decoder, cell_onehot_goal, compact_features,
                                       onehot_features, player_features)
-from ucgr.envs.navix.registry import (CHANNEL_MAX, GOAL_SPACES, NAVIX_GOAL_INPUTS, NAVIX_GOALS, NUM_ACTIONS, _spec,
-                                      default_episode_length, navix_id)
+from ucgr.envs.navix.registry import (CHANNEL_MAX, GOAL_SPACES, NAVIX_GOAL_INPUTS, NAVIX_GOALS, NAVIX_LAYOUTS,
+                                      NUM_ACTIONS, _spec, default_episode_length, family, navix_id)
+from ucgr.envs.spec import NAVIX_LAYOUT_DEFAULTS
 
 
 def make_navix(name: str, goal: str = "substate", *, layout_seed: int = 0,
-               episode_length: Optional[int] = None, obs_coding: str = "compact",
-               goal_fields: str = NAVIX_GOALS[0], goal_input: str = NAVIX_GOAL_INPUTS[0]) -> Task:
+               episode_length: Optional[int] = None, obs_coding: Optional[str] = None,
+               goal_fields: Optional[str] = None, goal_input: str = NAVIX_GOAL_INPUTS[0],
+               layouts: str = NAVIX_LAYOUTS[0]) -> Task:
     """Build the Navix task ``name`` (see :func:`names`) in goal space ``goal``.
 
-    ``layout_seed`` picks the one fixed layout (``PRNGKey(layout_seed)`` for Navix's reset);
+    ``layouts``: ``"random"``, a new draw of Navix's reset with every episode's key (Empty, one
+    fixed map in Navix, is the same either way), or ``"fixed"``, the one draw of
+    ``layout_seed`` (``PRNGKey(layout_seed)`` for Navix's reset); under random ``layout_seed`` only
+    picks the draw that ``layout``, ``start_xy`` and ``eval_goals`` describe (pictures);
     ``episode_length`` defaults to MiniGrid's value for the task (docs/navix.md);
     ``obs_coding`` is what the networks see of the grid: ``"onehot"`` (:func:`onehot_features`),
     ``"onehot+player"`` (that and :func:`player_features`), ``"compact"`` (:func:`compact_features`)
@@ -34,8 +43,17 @@ def make_navix(name: str, goal: str = "substate", *, layout_seed: int = 0,
     ``"cell+held+doors"`` (the player's cell, what it holds, each door's open flag) or
     ``"cell+held"`` (without the doors, which success never compares); ``goal_input`` how the
     networks see a ``substate`` goal: ``"raw"`` (its numbers), ``"onehot"`` (the cell's row and column
-    one-hot, as the compact input codes the player's) or ``"onehot+raw"`` (both).
+    one-hot, as the compact input codes the player's) or ``"onehot+raw"`` (both). ``obs_coding`` and
+    ``goal_fields`` None: their default for these layouts (``spec.NAVIX_LAYOUT_DEFAULTS``).
     """
+    if layouts not in NAVIX_LAYOUTS:
+        raise ValueError(f"layouts must be one of {NAVIX_LAYOUTS}, got {layouts!r}")
+    drawn = layouts == "random" and family(name) != "empty"
+    obs_coding = obs_coding or NAVIX_LAYOUT_DEFAULTS["navix_obs"][int(drawn)]
+    goal_fields = goal_fields or NAVIX_LAYOUT_DEFAULTS["navix_goal"][int(drawn and goal == "substate")]
+    if drawn and obs_coding == "compact":
+        raise ValueError("obs_coding 'compact' leaves the walls out, so it codes one fixed map; with "
+                         "layouts='random' use 'onehot', 'onehot+player' or 'scaled'")
     if obs_coding not in OBS_CODINGS:
         raise ValueError(f"obs_coding must be one of {OBS_CODINGS}, got {obs_coding!r}")
     if goal not in GOAL_SPACES:
@@ -53,12 +71,14 @@ def make_navix(name: str, goal: str = "substate", *, layout_seed: int = 0,
     b = _build(name, int(layout_seed))
     H, W = b.H, b.W
     obs_dim = H * W * 3
-    decode = _decoder(b)
+    decode = _decoder(b, drawn)
     init_ts, init_obs = b.init_ts, b.init_obs
 
-    def reset(key):
+    def fixed_reset(key):
         del key  # one fixed layout and start (docs/navix.md)
         return NavixState(jax.tree.map(jnp.asarray, init_ts), jnp.asarray(init_obs))
+
+    reset = draws.make_reset(b) if drawn else fixed_reset
 
     def rule(a, g):
         """success between two substate vectors."""
@@ -119,6 +139,15 @@ def make_navix(name: str, goal: str = "substate", *, layout_seed: int = 0,
         xy_to_goal = None
         solved = np.asarray(b.solved_obs, np.float32)
 
+    if drawn:   # the evaluation goal of each episode, read from its start; eval_goals: that of this draw
+        view = draws.solved_view(b)
+
+        def episode_goal(state):
+            return goal_of(view(state.obs))
+
+        solved = np.asarray(jax.jit(goal_of)(jax.jit(view)(init_obs)), np.float32)
+    else:
+        episode_goal = None
     eval_set = solved[None].astype(np.float32)
     if obs_coding == "onehot":
         features = lambda x: onehot_features(x, H, W)
@@ -153,8 +182,12 @@ def make_navix(name: str, goal: str = "substate", *, layout_seed: int = 0,
             None if goal_input == "raw" else cell_onehot_goal(H, W, keep_raw=goal_input == "onehot+raw")),
         obs_levels=np.tile(CHANNEL_MAX, H * W),
         goal_levels=np.tile(CHANNEL_MAX, H * W) if goal == "full" else None,
-        notes=(f"{navix_id(name)}, one fixed layout (layout_seed={layout_seed}); one evaluation "
-               f"goal: easy and hard are the same set; scripted solution {len(b.plan)} actions; "
-               f"episodes end at the time limit only"),
+        notes=(f"{navix_id(name)}, " + (
+            "a new layout every episode; the evaluation goal is each episode's own, on layouts drawn "
+            "from evaluation keys" if drawn else
+            f"one fixed layout (layout_seed={layout_seed}); one evaluation goal: easy and hard are the "
+            f"same set; scripted solution {len(b.plan)} actions") + "; episodes end at the time limit only"),
+        episode_goal=episode_goal,
+        reachable=draws.reachable(b, (lambda g: g) if goal == "substate" else decode) if drawn else None,
     )
 

@@ -1,9 +1,10 @@
 """One sweep cell trained where it runs (this process, a local worker, a Ray worker, a SLURM job).
 
 A cell's folder says where it stands (``cell_state``): ``done`` once ``done.json`` exists (written
-after the run's ``summary.json``), ``partial`` with a checkpoint to resume from, ``stale`` when
-started with nothing to resume, ``new`` otherwise. ``run_cell_here`` reads that state on the worker
-itself, so a retried or requeued cell resumes from its last checkpoint whoever restarts it.
+after the run's ``summary.json``, ``ucgr.runs.folder.write_done``), ``partial`` with a checkpoint to
+resume from, ``stale`` when started with nothing to resume, ``new`` otherwise. ``run_cell_here``
+reads that state on the worker itself, so a retried or requeued cell resumes from its last
+checkpoint whoever restarts it.
 """
 
 from __future__ import annotations
@@ -12,21 +13,23 @@ import contextlib
 import json
 import os
 import shutil
+import socket
 import time
 import traceback
 from pathlib import Path
 
 from ucgr.config import from_dict
 from ucgr.errors import DiskFull, Interrupted
+from ucgr.runs.files import read_done
+from ucgr.training.cache import enable_compilation_cache
 
-DONE = "done.json"
 WORKER = "worker.json"   # where the cell runs (host, process id, attempt): for people and fault tests
 
 
 def cell_state(d: Path) -> str:
     """``done``, ``partial`` (has a checkpoint to resume from), ``stale`` (started, nothing to resume) or ``new``."""
     d = Path(d)
-    if (d / DONE).is_file():
+    if read_done(d) is not None:
         return "done"
     if (d / "checkpoints").is_dir() and any((d / "checkpoints").glob("ckpt_*.npz")) and (d / "config.json").is_file():
         return "partial"
@@ -38,7 +41,7 @@ def fast_compile(on: bool):
     """XLA's optimisations off for the duration (smoke runs: compilation is their whole cost). The
     workers of a sweep with several jobs also start with the older CPU emitters
     (:func:`ucgr.training.cache.fast_compile_vars`), which a running process cannot switch to."""
-    import jax
+    import jax   # kept off planning a sweep
 
     if not on:
         yield
@@ -69,6 +72,8 @@ def environ(variables: dict):
 def train_cell(cell_dict: dict, run_dir: str, resume: bool, progress: bool = False, fast: bool = False) -> dict:
     """Train one cell (all its seeds vmapped) and write its done marker. Returns its outcome; never raises
     for a failed run (KeyboardInterrupt and the runner's Interrupted do propagate)."""
+    # JAX (the driver, the run folder's checkpoints), kept off planning a sweep
+    from ucgr.runs.folder import write_done
     from ucgr.training import driver as runner
 
     d = Path(run_dir)
@@ -93,24 +98,18 @@ def train_cell(cell_dict: dict, run_dir: str, resume: bool, progress: bool = Fal
             "final_mean": {k: sum(r[k] for r in res.rows if r["eval"] == res.rows[-1]["eval"]) / len(cell_dict["seeds"])
                            for k in final}}
     (d / "error.txt").unlink(missing_ok=True)
-    tmp = d / (DONE + ".tmp")
-    tmp.write_text(json.dumps(info, indent=2) + "\n")
-    os.replace(tmp, d / DONE)
+    write_done(d, info)
     return info
 
 
 def run_cell_here(cell_dict: dict, run_dir: str, fast: bool = False) -> dict:
     """A cell on a cluster worker: done already (a retry after the marker was written) is returned as
     it is, a partial one resumes from its checkpoint, a stale one starts again cleanly."""
-    import socket
-
-    from ucgr.training.cache import enable_compilation_cache
-
     enable_compilation_cache()   # a worker is a command line of its own: the same cache (ucgr.training.cache)
     d = Path(run_dir)
     state = cell_state(d)
     if state == "done":
-        return {**json.loads((d / DONE).read_text()), "state": "done"}
+        return {**read_done(d), "state": "done"}
     if state == "stale":
         shutil.rmtree(d)
     d.mkdir(parents=True, exist_ok=True)

@@ -4,10 +4,13 @@ which a cluster keeps on the worker)."""
 
 from __future__ import annotations
 
+import logging
 import time
 from pathlib import Path
 
 from ucgr.runs.files import read_metrics
+
+log = logging.getLogger(__name__)
 
 
 def cell_line(d: Path, steps_total: int, sets) -> tuple[str, int]:
@@ -24,8 +27,8 @@ def cell_line(d: Path, steps_total: int, sets) -> tuple[str, int]:
 class Board:
     """Prints the running cells' lines and the total when they change, at most every ``every`` seconds."""
 
-    def __init__(self, out: Path, cells, echo, every: float = 10.0, on: bool = True):
-        self.out, self.cells, self.echo, self.every, self.on = out, {c.name: c for c in cells}, echo, every, on
+    def __init__(self, out: Path, cells, every: float = 10.0, on: bool = True):
+        self.out, self.cells, self.every, self.on = out, {c.name: c for c in cells}, every, on
         self.last_text, self.last_time = None, 0.0
 
     def show(self, running: set, finished: int, force: bool = False):
@@ -41,11 +44,11 @@ class Board:
                                   f"{done_steps:,} steps of the running cells"])
         self.last_time = time.monotonic()
         if text != self.last_text:
-            self.echo(text)
+            log.info(text)
             self.last_text = text
 
 
-def wait_for(pending: dict, ready, outcome, cancel, out: Path, finished, status, echo, board: Board, where: str):
+def wait_for(pending: dict, ready, outcome, cancel, out: Path, finished, status, board: Board, where: str):
     """The driver's loop for cells running elsewhere: ``pending`` maps a handle (a Ray reference, a
     submitit job) to its cell; ``ready()`` returns the handles that ended (waiting a little),
     ``outcome(h)`` a finished cell's outcome (raising if the worker itself failed), ``cancel(h)``
@@ -73,6 +76,6 @@ def wait_for(pending: dict, ready, outcome, cancel, out: Path, finished, status,
         for h, c in pending.items():
             cancel(h)
             status.set(c.name, state="interrupted")
-        echo(f"stopping: the cells still running on {where} were cancelled; each resumes from its last "
-             f"checkpoint when the same command runs again")
+        log.info(f"stopping: the cells still running on {where} were cancelled; each resumes from its last "
+                 f"checkpoint when the same command runs again")
         raise

@@ -5,6 +5,8 @@ retried (``--retries``) and its cell resumes from its last checkpoint (``run_cel
 
 from __future__ import annotations
 
+import logging
+import os
 import socket
 from pathlib import Path
 
@@ -12,10 +14,12 @@ from ucgr.errors import ConfigError
 from ucgr.sweep.launch.cell import run_cell_here
 from ucgr.sweep.launch.progress import Board, wait_for
 
+log = logging.getLogger(__name__)
+
 
 def _import_ray():
     try:
-        import ray
+        import ray   # an optional package, and a heavy one: kept off the CLI's start-up
     except ImportError:
         raise ConfigError("--launcher ray needs Ray: pip install -c requirements.lock -e \".[cluster]\"") from None
     return ray
@@ -37,8 +41,6 @@ def _answers(address: str, timeout: float = 5.0) -> bool:
 
 def _probe(out: str) -> str | None:
     """On a worker: None if it can write into ``out``, else why not."""
-    import os
-
     try:
         os.makedirs(out, exist_ok=True)
         p = os.path.join(out, f".ucgr-probe-{os.getpid()}")
@@ -66,8 +68,6 @@ class Ray:
         if self.address and self.address != "auto" and not _answers(self.address):
             raise ConfigError(f"--address {self.address}: no Ray cluster answers there")
         if not ray.is_initialized():
-            import logging
-
             # Ray's start-up notes would bury the sweep's own lines; its errors still show.
             kw = dict(include_dashboard=False, log_to_driver=False, logging_level=logging.ERROR)
             if self.address:
@@ -85,7 +85,7 @@ class Ray:
             raise ConfigError(f"a Ray worker cannot write the sweep folder {out} ({why}); on a cluster OUT must be "
                               f"a filesystem every worker shares")
 
-    def run(self, todo, out: Path, finished, status, echo) -> None:
+    def run(self, todo, out: Path, finished, status) -> None:
         ray = self.ray
         task = ray.remote(num_cpus=self.cell_cpus, num_gpus=self.cell_gpus, max_retries=self.retries,
                           retry_exceptions=False)(run_cell_here)
@@ -93,10 +93,10 @@ class Ray:
         for c, _ in todo:
             refs[task.remote(c.to_dict(), str(Path(out).resolve() / c.name), self.fast)] = c
             status.set(c.name, state="queued")
-        echo(f"submitted {len(refs)} cells to Ray ({self.cell_cpus:g} CPU, {self.cell_gpus:g} GPU each)")
+        log.info(f"submitted {len(refs)} cells to Ray ({self.cell_cpus:g} CPU, {self.cell_gpus:g} GPU each)")
         wait_for(refs, lambda hs: ray.wait(hs, num_returns=1, timeout=2.0)[0], ray.get,
-                 lambda r: ray.cancel(r, force=True), out, finished, status, echo,
-                 Board(out, [c for c, _ in todo], echo, on=self.progress), "Ray")
+                 lambda r: ray.cancel(r, force=True), out, finished, status,
+                 Board(out, [c for c, _ in todo], on=self.progress), "Ray")
 
     def close(self):
         if self.ray is not None and not self.address:

@@ -6,6 +6,7 @@ cell's last checkpoint (``run_cell_here``, the path of ``ucgr train --resume``).
 
 from __future__ import annotations
 
+import logging
 import shutil
 import time
 from pathlib import Path
@@ -14,10 +15,12 @@ from ucgr.errors import ConfigError
 from ucgr.sweep.launch.cell import run_cell_here
 from ucgr.sweep.launch.progress import Board, wait_for
 
+log = logging.getLogger(__name__)
+
 
 def _import_submitit():
     try:
-        import submitit
+        import submitit   # an optional package: kept off the CLI's start-up
     except ImportError:
         raise ConfigError("--launcher slurm needs submitit: pip install -c requirements.lock -e \".[cluster]\"") from None
     return submitit
@@ -31,9 +34,7 @@ class CellJob:
 
     def checkpoint(self, *args, **kwargs):
         # The training state is on disk already (the cell's checkpoints/): the same call resumes it.
-        import submitit
-
-        return submitit.helpers.DelayedSubmission(self, *args, **kwargs)
+        return _import_submitit().helpers.DelayedSubmission(self, *args, **kwargs)
 
 
 class Slurm:
@@ -63,7 +64,7 @@ class Slurm:
         ex.update_parameters(**params)
         return ex
 
-    def run(self, todo, out: Path, finished, status, echo) -> None:
+    def run(self, todo, out: Path, finished, status) -> None:
         ex = self.executor(out)
         job = CellJob()
         with ex.batch():   # one job array
@@ -71,14 +72,14 @@ class Slurm:
         self.jobs = {c.name: j for j, c in pairs}
         for j, c in pairs:
             status.set(c.name, state="queued", job=str(j.job_id))
-        echo(f"submitted {len(pairs)} cells as {self.cluster} jobs {pairs[0][0].job_id.split('_')[0] if pairs else ''}")
+        log.info(f"submitted {len(pairs)} cells as {self.cluster} jobs {pairs[0][0].job_id.split('_')[0] if pairs else ''}")
 
         def ready(jobs):
             time.sleep(1.0)
             return [j for j in jobs if j.done()]
 
         wait_for(dict(pairs), ready, lambda j: j.result(), lambda j: j.cancel(check=False), out, finished, status,
-                 echo, Board(out, [c for _, c in pairs], echo, on=self.progress), f"{self.cluster} jobs")
+                 Board(out, [c for _, c in pairs], on=self.progress), f"{self.cluster} jobs")
 
     def close(self):
         pass

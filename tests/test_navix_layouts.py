@@ -1,0 +1,297 @@
+"""Navix as Navix draws it (``--navix-layouts random``, the default): a new layout every episode,
+each episode's own evaluation goal, evaluation on layouts drawn from keys no training episode uses,
+the share of commanded goals reachable in their episode's layout; and the fixed draw of
+``--layout-seed`` (``--navix-layouts fixed``)."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+pytest.importorskip("navix")
+
+from ucgr import cli, envs  # noqa: E402
+from ucgr.config import Config, resolve, validate  # noqa: E402
+from ucgr.envs.navix.draws import solve_draws  # noqa: E402
+from ucgr.envs.navix.registry import CHANNEL_MAX, MAIN_TASKS, TAG_WALL, TOGGLE  # noqa: E402
+from ucgr.envs.spec import NAVIX_LAYOUT_DEFAULTS  # noqa: E402
+from ucgr.errors import ConfigError  # noqa: E402
+from ucgr.training import evaluate as evaluation  # noqa: E402
+
+KEYS = jax.random.split(jax.random.PRNGKey(7), 256)
+HELD = {"empty": [1, 0, 0], "fourrooms": [1, 0, 0], "doorkey": [0, 1, 0], "keycorridor": [0, 0, 1]}
+# distinct maps (the tag of every cell) among the 256 draws: Empty is one fixed map; KeyCorridor
+# S3 draws the row of the key's, the player's and the ball's room (2 or 3 rows each)
+MAPS = {"navix-empty": 1, "navix-keycorridor-s3r2": 2 ** 3, "navix-keycorridor-s3r3": 3 ** 3}
+# a 4-step episode in an 8-step unroll: the rollout ends as the second episodes start
+SMALL = dict(num_envs=8, unroll_length=8, updates_per_round=1, batch_size=16, hidden=16, layers=1, repr_dim=8,
+             prefill_steps=16, buffer_size=256, num_evals=1, eval_episodes=4, steps=16 + 64, episode_length=4)
+
+
+def _family(name):
+    return name.split("-")[1]
+
+
+@pytest.fixture(scope="module")
+def tasks():
+    return {name: envs.make(name) for name in MAIN_TASKS}
+
+
+@pytest.fixture(scope="module")
+def starts(tasks):
+    return {name: jax.jit(jax.vmap(t.reset))(KEYS) for name, t in tasks.items()}
+
+
+@pytest.mark.parametrize("name", MAIN_TASKS)
+def test_resets_with_different_keys_draw_different_layouts(tasks, starts, name):
+    """256 keys: as many draws as Navix makes (Empty one; FourRooms, with its random start and goal,
+    a different one for every key); under ``fixed`` every key gives the draw of layout_seed 0."""
+    obs = np.asarray(starts[name].obs)
+    tags = np.round(obs.reshape(len(obs), -1, 3)[..., 0] * CHANNEL_MAX[0]).astype(int)
+    draws, maps = len({o.tobytes() for o in obs}), len({m.tobytes() for m in tags})
+    if name == "navix-empty":
+        assert draws == maps == 1 and not tasks[name].drawn
+    elif name in MAPS:
+        assert maps == MAPS[name] and draws > 200, (draws, maps)   # colours are drawn too
+    else:
+        assert maps > 100 and draws > 100, (draws, maps)
+    fixed = envs.make(name, navix_layouts="fixed")
+    assert len({o.tobytes() for o in np.asarray(jax.jit(jax.vmap(fixed.reset))(KEYS[:8]).obs)}) == 1
+
+
+@pytest.mark.parametrize("name", MAIN_TASKS)
+def test_the_evaluation_goal_follows_the_layout(tasks, starts, name):
+    """Each draw's evaluation goal sits on that draw's goal tile (KeyCorridor: the ball's cell), as
+    Navix's own state places it, holding what the task needs; no draw starts solved."""
+    t, s = tasks[name], starts[name]
+    if not t.drawn:
+        return
+    goals = np.asarray(jax.jit(jax.vmap(t.episode_goal))(s))
+    target = np.asarray(s.timestep.state.entities["goal"].position).reshape(len(goals), 2)
+    np.testing.assert_array_equal(goals[:, :2], target)
+    np.testing.assert_array_equal(goals[:, 2:5], np.broadcast_to(HELD[_family(name)], (len(goals), 3)))
+    cells = len({tuple(g) for g in goals[:, :2]})
+    if _family(name) == "fourrooms":
+        assert cells > 100
+    elif _family(name) == "doorkey":
+        assert cells == 1                             # its goal tile is always the far corner
+    else:
+        assert cells == int(name[-1])                 # the ball room's row, of 2 or 3
+    assert not np.asarray(jax.jit(jax.vmap(t.success))(s.obs, jnp.asarray(goals))).any()
+    assert t.goal_dim == 5 and t.eval_goals["easy"].shape == (1, 5)   # cell+held: the drawn-layout default
+
+
+@pytest.mark.parametrize("name", [n for n in MAIN_TASKS if n != "navix-empty"])
+def test_the_scripted_planner_solves_every_draw_in_the_real_dynamics(tasks, name):
+    """The planner's script of each of 256 draws, replayed through the task's step (all draws in one
+    vmapped scan), first solves the task at its last action: at that draw's evaluation goal."""
+    t = tasks[name]
+    start, plans, obs = solve_draws(name, KEYS)
+    np.testing.assert_array_equal(start.obs, np.asarray(jax.jit(jax.vmap(t.reset))(KEYS).obs))
+    goals = jax.jit(jax.vmap(t.episode_goal))(jax.tree.map(jnp.asarray, start))
+    succ = np.asarray(jax.jit(jax.vmap(jax.vmap(t.success, (0, None))))(jnp.asarray(obs), goals))
+    ends = np.array([len(p) for p in plans])
+    assert succ.any(1).all() and (succ.argmax(1) == ends - 1).all()
+
+
+def test_doorkey_full_goals_and_door_flags_mean_the_same_in_every_layout():
+    """With ``cell+held+doors`` on drawn layouts a door flag counts open doors, wherever the door is:
+    0 until the script's toggle and 1 after it, in each draw (the player in the doorway too); a full
+    goal's evaluation goal is solved where the substate one is."""
+    name, keys = "navix-doorkey-5x5", KEYS[:64]
+    doors = envs.make(name, navix_goal="cell+held+doors")
+    full = envs.make(name, "full")
+    start, plans, obs = solve_draws(name, keys)
+    rows = {int(r) for r in np.asarray(start.timestep.state.entities["door"].position).reshape(-1, 2)[:, 0]}
+    assert len(rows) == 3                                  # the door is on every row of its wall
+    flags = np.asarray(jax.jit(jax.vmap(jax.vmap(doors.goal_of)))(jnp.asarray(obs)))[..., 5]
+    for i, p in enumerate(plans):
+        toggled = p.index(TOGGLE)
+        assert (flags[i, :toggled] == 0).all() and (flags[i, toggled:len(p)] == 1).all()
+    s = jax.tree.map(jnp.asarray, start)
+    for t in (doors, full):
+        goals = jax.jit(jax.vmap(t.episode_goal))(s)
+        last = jnp.asarray(obs[np.arange(len(plans)), [len(p) - 1 for p in plans]])
+        assert np.asarray(jax.jit(jax.vmap(t.success))(last, goals)).all()
+
+
+def test_no_evaluation_key_is_a_training_key():
+    """Training resets take keys whose last word is even, evaluation resets keys whose last word is
+    odd (``layout_keys``), so the two sets are disjoint; every reset of a training run goes through
+    them: the keys of its fresh envs, every step of its rollouts and its evaluation, recorded at run
+    time (the training rounds' rollouts are the prefill's, with the policy's actions)."""
+    raw = jax.random.split(jax.random.PRNGKey(3), 4096)
+    train, ev = (np.asarray(evaluation.layout_keys(raw, evaluation=e)) for e in (False, True))
+    assert (train[:, 1] % 2 == 0).all() and (ev[:, 1] % 2 == 1).all()
+    np.testing.assert_array_equal(train[:, 0], np.asarray(raw)[:, 0])
+    np.testing.assert_array_equal(train[:, 1] >> 1, ev[:, 1] >> 1)    # the rest of each key is kept
+    from ucgr.training.trainer import make_train
+
+    tr = make_train(Config(env="navix-doorkey-5x5", method="crl", **SMALL))
+    seen = {"phase": "train", "train": [], "eval": []}
+    real = tr.task.reset
+
+    def spy(key):
+        jax.debug.callback(lambda k: seen[seen["phase"]].append(np.asarray(k).reshape(-1, 2)), key)
+        return real(key)
+
+    tr.task = dataclasses.replace(tr.task, reset=spy)
+    c = jax.jit(tr.init)(jax.random.PRNGKey(0))
+    jax.effects_barrier()
+    seen["phase"] = "eval"
+    jax.block_until_ready(jax.jit(tr.evaluate)(c))
+    jax.effects_barrier()
+    train_keys, eval_keys = (np.concatenate(seen[p]) for p in ("train", "eval"))
+    E, T = SMALL["num_envs"], SMALL["unroll_length"]
+    assert len(train_keys) == E * (1 + T * tr.cfg.prefill_rounds)      # fresh, then every step
+    assert len(eval_keys) == SMALL["eval_episodes"] * len(tr.eval_policies)
+    assert (train_keys[:, 1] % 2 == 0).all() and (eval_keys[:, 1] % 2 == 1).all()
+    assert not {k.tobytes() for k in train_keys} & {k.tobytes() for k in eval_keys}
+
+
+def test_crl_commands_each_episode_its_own_evaluation_goal():
+    """On drawn layouts crl's envs command their own episode's evaluation goal from the first
+    training episode on, and a new one with every new layout, whatever the round's proposal."""
+    from ucgr.training.trainer import make_train
+
+    tr = make_train(Config(env="navix-fourrooms", method="crl", on_reach="stay", **SMALL))
+    own = jax.jit(jax.vmap(tr.task.episode_goal))
+    c = jax.jit(tr.init)(jax.random.PRNGKey(1))
+    assert int(c.t[0]) == 0                                        # the prefill ended at an episode's start
+    np.testing.assert_array_equal(np.asarray(c.goal), np.asarray(own(c.env)))
+    c = jax.jit(lambda c: tr.rollout(c, jnp.zeros_like(c.goal), jax.random.PRNGKey(2), True))(c)
+    goals = np.asarray(c.goal)
+    np.testing.assert_array_equal(goals, np.asarray(own(c.env)))   # two episodes later, at a third's start
+    np.testing.assert_array_equal(goals, np.asarray(c.episode.goal))
+    assert len({tuple(g) for g in goals}) > 1                      # eight layouts, their own goals
+    assert int(c.cmd.count) == 2 * SMALL["num_envs"] and float(c.cmd.reachable) == int(c.cmd.count)
+
+
+def test_commanded_reachable_is_the_share_of_goals_off_the_walls_of_their_layout():
+    """As their second episodes start, half the envs are commanded the opening of the wall across
+    row 9 of their own new layout (column 1-8, drawn per layout), half another cell of that wall:
+    reachable exactly for the first half, whatever the layout of the build draw has there."""
+    from ucgr.training.trainer import make_train
+
+    cfg = Config(env="navix-fourrooms", method="achieved", on_reach="stay", **{**SMALL, "episode_length": 8})
+    tr = make_train(cfg)
+    E, H, W = SMALL["num_envs"], tr.task.layout.height, tr.task.layout.width
+    c = tr.fresh(jax.random.PRNGKey(2))
+    roll = jax.jit(lambda c, pending: tr.rollout(c, pending, jax.random.PRNGKey(3), True))
+
+    def row9(env):
+        return np.round(np.asarray(env.obs).reshape(E, H, W, 3)[:, 9, 1:9, 0] * CHANNEL_MAX[0]) != TAG_WALL
+
+    opening = 1 + row9(roll(c, c.goal).env).argmax(1)            # the layouts its episodes start next
+    cols = np.where(np.arange(E) % 2 == 0, opening, 1 + opening % 8)
+    pending = jnp.asarray([[9.0, col, 1.0, 0.0, 0.0] for col in cols])
+    c = roll(c, pending)
+    assert (row9(c.env).sum(1) == 1).all() and (1 + row9(c.env).argmax(1) == opening).all()
+    assert int(c.cmd.count) == E and float(c.cmd.reachable) == E / 2
+
+
+# ------------------------------------------------------------------ settings
+def test_the_defaults_follow_the_layouts_and_an_explicit_setting_wins():
+    """Navix tasks default to random layouts; where layouts are drawn the networks see the map and a
+    substate goal is the cell and what is held; a fixed map (and Empty, one map) keeps the compact
+    input and the door flags. Other tasks have no layouts setting."""
+    def got(**kw):
+        r = resolve(validate(Config(**kw)), True)
+        return r.navix_layouts, r.navix_obs, r.navix_goal
+
+    drawn_obs = NAVIX_LAYOUT_DEFAULTS["navix_obs"][1]
+    assert got(env="navix-doorkey") == ("random", drawn_obs, "cell+held")
+    assert got(env="navix-doorkey", navix_layouts="fixed") == ("fixed", "compact", "cell+held+doors")
+    assert got(env="navix-empty") == ("random", "compact", "cell+held+doors")
+    assert got(env="navix-doorkey", goal="full") == ("random", drawn_obs, "cell+held+doors")
+    assert got(env="navix-doorkey", navix_obs="scaled", navix_goal="cell+held+doors") == (
+        "random", "scaled", "cell+held+doors")
+    assert resolve(validate(Config(env="pointmaze-u")), False).navix_layouts is None
+    assert Config().navix_layouts is None and Config().navix_obs is None
+    t = envs.make("navix-doorkey-5x5")
+    assert t.drawn and t.goal_dim == 5 and t.obs_features(t.reset(KEYS[0]).obs).shape[-1] > 25 * 11
+    empty, fixed = envs.make("navix-empty"), envs.make("navix-empty", navix_layouts="fixed")
+    assert (empty.goal_dim, empty.obs_dim, empty.drawn) == (fixed.goal_dim, fixed.obs_dim, False)
+    np.testing.assert_array_equal(empty.eval_goals["easy"], fixed.eval_goals["easy"])
+
+
+def test_a_navix_run_saved_before_the_setting_reads_as_fixed():
+    from ucgr.runs.files import saved_config
+
+    for env, saved_as, want in (("navix-doorkey", None, "fixed"), ("navix-doorkey", "random", "random"),
+                                ("pointmaze-u", None, None)):
+        saved = {k: v for k, v in Config(env=env).to_dict().items() if k != "navix_layouts"}
+        if saved_as:
+            saved["navix_layouts"] = saved_as
+        assert saved_config(saved).navix_layouts == want, (env, saved_as)
+
+
+def _cli(capsys, argv):
+    with pytest.raises(SystemExit) as e:
+        cli.main(argv)
+    return e.value.code, capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv,needle", [
+    (["--env", "navix-doorkey", "--navix-layouts", "bogus"], "'random', 'fixed'"),
+    (["--env", "pointmaze-u", "--navix-layouts", "random"], "only for Navix tasks"),
+    (["--env", "navix-doorkey", "--navix-obs", "compact"], "codes one fixed map"),
+    (["--env", "navix-doorkey", "--layout-seed", "2"], "picks the one layout of --navix-layouts fixed"),
+])
+def test_bad_layouts_settings_are_one_line_exit_2_before_compiling(capsys, monkeypatch, argv, needle):
+    import ucgr.training.driver
+    import ucgr.training.trainer
+
+    boom = lambda *a, **k: (_ for _ in ()).throw(AssertionError("compiled"))   # noqa: E731
+    monkeypatch.setattr(ucgr.training.trainer, "make_train", boom)
+    monkeypatch.setattr(ucgr.training.driver, "run", boom)
+    code, err = _cli(capsys, ["train", *argv])
+    assert code == 2 and len(err.strip().splitlines()) == 1 and needle in err, err
+
+
+def test_train_on_random_fourrooms_trains_and_evaluates(tmp_path):
+    """``ucgr train --env navix-fourrooms --navix-layouts random`` with a tiny budget: two rows of
+    metrics, success a proportion of the evaluation episodes, every crl command reachable."""
+    import json
+
+    d = tmp_path / "run"
+    flags = {"env": "navix-fourrooms", "navix-layouts": "random", "method": "crl", "num-envs": 8, "unroll-length": 8,
+             "updates-per-round": 1, "batch-size": 16, "hidden": 16, "layers": 1, "repr-dim": 8,
+             "prefill-steps": 64, "buffer-size": 1024, "num-evals": 2, "eval-episodes": 8, "steps": 64 + 2 * 64,
+             "episode-length": 8, "run-dir": d}
+    cli.main(["train", "--quiet", *[a for k, v in flags.items() for a in (f"--{k}", str(v))]])
+    rows = [json.loads(line) for line in (d / "metrics.jsonl").read_text().splitlines()]
+    assert [r["eval"] for r in rows] == [1, 2]
+    for r in rows:
+        assert r["easy/success"] in {i / 8 for i in range(9)} and r["curriculum/commanded_reachable"] == 1.0
+        assert r["curriculum/goals_commanded"] > 0
+    assert json.loads((d / "config.json").read_text())["navix_layouts"] == "random"
+
+
+# ------------------------------------------------------------------ the fixed draw of --layout-seed
+def test_layout_seed_builds_another_layout_and_is_refused_where_it_does_not_apply():
+    from ucgr.training.trainer import make_train
+
+    base = make_train(Config(env="navix-doorkey", navix_layouts="fixed")).task
+    other = make_train(Config(env="navix-doorkey", layout_seed=3, navix_layouts="fixed")).task
+    assert base.layout.grid != other.layout.grid
+    assert other.layout.name.endswith("seed3")
+    assert envs.make("navix-doorkey", layout_seed=3, navix_layouts="fixed").layout.grid == other.layout.grid
+    with pytest.raises(ConfigError, match="only for Navix"):
+        validate(Config(env="pointmaze-u", layout_seed=1))
+    with pytest.raises(ConfigError, match="layout_seed must be >= 0"):
+        validate(Config(env="navix-doorkey", layout_seed=-1))
+
+
+def test_layout_seed_whose_start_is_the_goal_is_a_clear_error(monkeypatch):
+    from ucgr.envs import registry as tasks
+    from ucgr.envs.navix import task as navix_pkg
+
+    def coincide(name, **kw):
+        raise ValueError(f"{name} with layout_seed={kw['layout_seed']}: start and goal coincide; use another layout_seed")
+
+    monkeypatch.setattr(navix_pkg, "make_navix", coincide)
+    with pytest.raises(ConfigError, match="start and goal coincide"):
+        tasks.build("navix-empty", layout_seed=7)
