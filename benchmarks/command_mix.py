@@ -20,11 +20,13 @@ from pathlib import Path
 import numpy as np
 
 from ucgr.runs import files as rundir
+
+from ucgr.runs import saved as saved_run
 from ucgr.training.restore import open_run
 
 
 def mix(run_dir: Path) -> list[dict]:
-    cfg = rundir.saved_config(rundir.read_run(run_dir)[0])
+    cfg = saved_run.saved_config(rundir.read_run(run_dir)[0])
     if not cfg.env.startswith("navix") or cfg.goal != "substate":
         raise SystemExit(f"{run_dir}: a Navix run with sub-state goals is needed (got {cfg.env}, {cfg.goal})")
     trainer, carry, seeds, evals, _ = open_run(run_dir)

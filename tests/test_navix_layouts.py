@@ -218,7 +218,7 @@ def test_the_defaults_follow_the_layouts_and_an_explicit_setting_wins():
 
 
 def test_a_navix_run_saved_before_the_setting_reads_as_fixed():
-    from ucgr.runs.files import saved_config
+    from ucgr.runs.saved import saved_config
 
     for env, saved_as, want in (("navix-doorkey", None, "fixed"), ("navix-doorkey", "random", "random"),
                                 ("pointmaze-u", None, None)):

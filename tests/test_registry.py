@@ -81,7 +81,7 @@ def test_a_registered_task_is_listed_validated_trained_swept_and_plotted(tiny_ta
 def test_a_spec_alone_decides_sets_units_and_defaults():
     """Sweeps, plots and old-run defaults ask the spec, not the name's prefix."""
     from ucgr.report import plots
-    from ucgr.runs import files as rundir
+    from ucgr.runs import saved as saved_run
     from ucgr.sweep import plan as sweep
 
     spec = tasks.register(tasks.TaskSpec(name="gridland-one", family="gridland", description="a made-up task",
@@ -93,7 +93,7 @@ def test_a_spec_alone_decides_sets_units_and_defaults():
         assert [(c.name, c.eval_sets) for c in cells] == [("gridland-one__substate__crl-easy", ("easy",)),
                                                          ("gridland-one__substate__ucgr", ("easy",))]
         assert plots._distance_unit("gridland-one") == "furlongs"
-        old = rundir.with_defaults({"env": "gridland-one"})     # a discrete task: the values it predates
+        old = saved_run.with_defaults({"env": "gridland-one"})     # a discrete task: the values it predates
         assert old["sa_encoder"] == "concat" and old["actor_random_goals"] == 0.0
         from ucgr.config import Config, resolve
 

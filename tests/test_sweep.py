@@ -406,7 +406,7 @@ def test_a_navix_run_before_the_action_heads_is_not_taken_for_a_new_one(tmp_path
 
     from ucgr.sweep import plan as sw
     from ucgr.config import Config
-    from ucgr.runs.files import saved_config
+    from ucgr.runs.saved import saved_config
 
     for env, same in (("navix-empty", False), ("pointmaze-u", True)):
         cfg = Config(env=env, method="crl")

@@ -21,7 +21,8 @@ from ucgr.envs import registry as tasks
 from ucgr.errors import ConfigError, Fault, SweepFailed
 from ucgr.report import tables, verdicts
 from ucgr.report.cells import find_runs
-from ucgr.runs.files import read_done, resume_settings
+from ucgr.runs.files import read_done
+from ucgr.runs.saved import resume_settings
 from ucgr.sweep import launch
 from ucgr.sweep import plan as sw
 from ucgr.sweep.sizing import size_cells
@@ -70,7 +71,7 @@ def build_config(ctx: click.Context, kwargs: dict, config_file: str | None) -> C
 
 def resume_config(ctx, kwargs, config_file, run_dir, allow_change):
     """The saved configuration of ``run_dir`` with what the user typed now (flags, a config file),
-    of which only the settings in ``allow_change`` may differ (``rundir.resume_settings``)."""
+    of which only the settings in ``allow_change`` may differ (``ucgr.runs.saved.resume_settings``)."""
     typed = {k for k in kwargs if ctx.get_parameter_source(k) == click.core.ParameterSource.COMMANDLINE}
     asked = build_config(ctx, kwargs, config_file).to_dict() if (config_file or typed) else None
     if config_file:

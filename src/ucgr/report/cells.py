@@ -19,13 +19,14 @@ from ucgr.config import METHODS
 from ucgr.envs import registry as tasks
 from ucgr.report import stats
 from ucgr.runs import files as rundir
+from ucgr.runs import saved as saved_run
 from ucgr.sweep import suites
 
 METRICS = {"success": "success rate (fraction of episodes)",
            "maintenance": "goal maintenance (fraction of steps at the goal)",
            "distance": "average distance to the goal"}
 METHOD_ORDER = {"ucgr": 0, "mega": 1, "achieved": 2, "crl": 3}
-_NOT_VARIANTS = {"method", "desired"} | rundir.MEASUREMENT
+_NOT_VARIANTS = {"method", "desired"} | saved_run.MEASUREMENT
 # Settings that do not make two run folders different configurations to pool seeds across.
 _POOL_IGNORED = frozenset({"seed", "run_dir", "checkpoint_every", "keep_checkpoints", "log", "devices"})
 
@@ -47,7 +48,7 @@ class CellRun:
         cfg = rundir.read_config(self.path) or {}
         self.seeds = cfg.pop("seeds", None)
         if cfg:   # resolved, so an unset setting and the same value set are not two variants
-            cfg = rundir.effective_settings(cfg)
+            cfg = saved_run.effective_settings(cfg)
         self.cfg = cfg
         self.rows = rundir.read_metrics(self.path)
         self.env = cfg.get("env", self.path.name)
@@ -68,7 +69,7 @@ class CellRun:
     @property
     def eval_sets(self) -> tuple:
         """The evaluation sets this run is compared on: crl only on the set it trained on."""
-        return rundir.compared_sets(self.env, self.method, self.desired, self.same_sets)
+        return saved_run.compared_sets(self.env, self.method, self.desired, self.same_sets)
 
 
 def pool_runs(runs: list[CellRun]) -> list[CellRun]:

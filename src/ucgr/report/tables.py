@@ -31,7 +31,7 @@ import numpy as np
 
 from ucgr.config import Config
 from ucgr.report import verdicts
-from ucgr.runs import files as rundir
+from ucgr.runs import saved as saved_run
 
 # The settings a row of ``table`` may show as a column (only those that differ between its rows).
 SETTING_COLUMNS = ("on_reach", "stagger", "infonce", "gamma", "mega_q_adaptive", "ucgr_subset", "ucgr_candidates",
@@ -64,7 +64,7 @@ def cell_line(cell: Path, threshold: float = 0.5) -> dict:
     method = settings["method"] + ("-hard" if settings.get("desired") == "hard" else "")   # crl's hard-set cell
     out = {"task": settings["env"].replace("navix-", ""), "method": method}
 
-    resolved = rundir.effective_settings({**settings, "resolved": cfg.get("resolved")})
+    resolved = saved_run.effective_settings({**settings, "resolved": cfg.get("resolved")})
     for k in SETTING_COLUMNS:
         # A strategy's own setting is blank on the other methods' rows (it does not act there).
         own = k.split("_")[0]

@@ -19,6 +19,7 @@ from ucgr.envs import registry as tasks
 from ucgr.envs.navix.registry import MAIN_TASKS
 from ucgr.report import cells, stats
 from ucgr.runs import files as rundir
+from ucgr.runs import saved as saved_run
 
 NAVIX_SET = "easy=hard"
 HARDEST = "pointmaze-hardest"
@@ -54,13 +55,13 @@ CONTROL = [(t, "substate", NAVIX_SET, "ucgr", "achieved") for t in
 
 def off_defaults(cell: Path) -> dict:
     """The settings a run folder trained with that differ from today's defaults for its task and
-    method: {name: (run's, today's)}, both resolved (``rundir.effective_settings``); settings that say
+    method: {name: (run's, today's)}, both resolved (``saved_run.effective_settings``); settings that say
     how a run is measured, and another method's own settings, are ignored."""
-    mine = rundir.effective_settings(rundir.read_config(cell))
+    mine = saved_run.effective_settings(rundir.read_config(cell))
     env, method = mine["env"], mine["method"]
     today = config.resolve(config.Config(env=env, goal=mine["goal"], method=method),
                            tasks.is_discrete(env)).to_dict()
-    skip = rundir.MEASUREMENT | {"steps", "desired", "maze"}
+    skip = saved_run.MEASUREMENT | {"steps", "desired", "maze"}
     own = {m + "_" for m in config.METHODS if m != method}
     return {k: (v, today[k]) for k, v in mine.items()
             if k not in skip and not any(k.startswith(o) for o in own) and v != today[k]}

@@ -22,7 +22,8 @@ from typing import Any, NamedTuple
 
 from ucgr.runs import checkpoint as ckpt
 from ucgr.errors import ConfigError, DiskFull, Interrupted, NonFiniteError, StopRequested
-from ucgr.runs.files import DONE, MetricsWriter, save_config
+from ucgr.runs.files import DONE, MetricsWriter
+from ucgr.runs.saved import save_config
 
 _NO_SPACE = (_errno.ENOSPC, _errno.EDQUOT)
 

@@ -31,6 +31,7 @@ from ucgr.training.cache import fast_compile_vars
 from ucgr.sweep import launch, suites
 from ucgr.sweep.launch.cell import cell_state, environ
 from ucgr.runs import files as rundir
+from ucgr.runs import saved as saved_run
 from ucgr.runs.files import DONE  # noqa: F401  (sw.DONE: a finished cell's marker, for callers)
 from ucgr.envs import registry as tasks
 from ucgr.config import Config, EVAL_SETS, SETTINGS, from_dict, load_config_file, validate
@@ -111,7 +112,7 @@ def expand(tasks: Sequence[str], methods: Sequence[str], goals: Sequence[str] = 
                 for d in desired:
                     cfg = from_dict({**shared, "env": env, "goal": goal, "method": method, "desired": d,
                                      "seed": seed0})
-                    sets = rundir.compared_sets(env, method, d)
+                    sets = saved_run.compared_sets(env, method, d)
                     name = cell_name(cfg, keys)
                     if name in names:
                         raise ConfigError(f"two cells of the sweep would be named {name}")
@@ -158,7 +159,7 @@ def suite_cells(suite: str, scale: str, *, tasks=None, methods=None, goals=None,
 # Running
 
 def _same(cell: Cell, d: Path) -> bool:
-    return rundir.same_run(d, cell.cfg, cell.seeds)
+    return saved_run.same_run(d, cell.cfg, cell.seeds)
 
 
 class Status:

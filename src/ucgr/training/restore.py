@@ -11,7 +11,8 @@ import jax
 
 from ucgr.errors import ConfigError
 from ucgr.runs import checkpoint as ckpt
-from ucgr.runs.files import read_run, saved_config
+from ucgr.runs.files import read_run
+from ucgr.runs.saved import saved_config
 from ucgr.training.driver import seed_keys
 from ucgr.training.trainer import make_train
 
