@@ -23,6 +23,7 @@ from ucgr.runs import saved as saved_run
 
 NAVIX_SET = "easy=hard"
 HARDEST = "pointmaze-hardest"
+FIXED = "/fixed"   # a Navix task's fixed-draw panel beside its random-layout one (task name + FIXED)
 
 
 def _both(task, goal, es, x, ys):
@@ -40,26 +41,37 @@ CLAIMS = [
      _both("antmaze-u", "full", "easy", "ucgr", ("crl",))),
     ("(c) Fig. 4", "Empty: CRL ahead of UCGR and MEGA", _both("navix-empty", "substate", NAVIX_SET, "crl",
                                                               ("ucgr", "mega"))),
-    ("(c) Fig. 4", "FourRooms: UCGR ahead of CRL", _both("navix-fourrooms", "substate", NAVIX_SET, "ucgr", ("crl",))),
-    ("(c) Fig. 4", "DoorKey: UCGR ahead of CRL", _both("navix-doorkey", "substate", NAVIX_SET, "ucgr", ("crl",))),
-    ("(c) Fig. 4", "KeyCorridor S3R2: UCGR ahead of CRL and MEGA",
-     _both("navix-keycorridor-s3r2", "substate", NAVIX_SET, "ucgr", ("crl", "mega"))),
-    ("(c) Fig. 4", "KeyCorridor S3R3: UCGR ahead of CRL and MEGA",
-     _both("navix-keycorridor-s3r3", "substate", NAVIX_SET, "ucgr", ("crl", "mega"))),
-]
+] + [(f"(c) Fig. 4, {where}", claim, _both(task + panel, "substate", NAVIX_SET, "ucgr", ys))
+     for panel, where in (("", "layouts drawn"), (FIXED, "one fixed draw"))
+     for claim, task, ys in (("FourRooms: UCGR ahead of CRL", "navix-fourrooms", ("crl",)),
+                             ("DoorKey: UCGR ahead of CRL", "navix-doorkey", ("crl",)),
+                             ("KeyCorridor S3R2: UCGR ahead of CRL and MEGA", "navix-keycorridor-s3r2", ("crl", "mega")),
+                             ("KeyCorridor S3R3: UCGR ahead of CRL and MEGA", "navix-keycorridor-s3r3", ("crl", "mega")))]
 # Not the paper's: does MinLSE's choice of goal beat a uniform achieved goal (the control)?
-CONTROL = [(t, "substate", NAVIX_SET, "ucgr", "achieved") for t in
-           MAIN_TASKS] + \
+CONTROL = [(t + panel, "substate", NAVIX_SET, "ucgr", "achieved") for panel in ("", FIXED) for t in MAIN_TASKS
+           if not (panel and t == "navix-empty")] + \
           [(HARDEST, "substate", es, "ucgr", "achieved") for es in ("easy", "hard")]
 
 
+def panel_task(settings: dict) -> str:
+    """The task a run counts for: its name, with ``FIXED`` appended for a Navix task whose reset draws
+    layouts but that trained on one fixed draw (``navix_layouts=fixed``): another panel, not an
+    off-default run. Empty, one map under both settings, has one panel."""
+    env = settings["env"]
+    spec = tasks.find(env)
+    fixed = spec is not None and spec.drawn_layouts and settings.get("navix_layouts") == "fixed"
+    return env + FIXED if fixed else env
+
+
 def off_defaults(cell: Path) -> dict:
-    """The settings a run folder trained with that differ from today's defaults for its task and
-    method: {name: (run's, today's)}, both resolved (``saved_run.effective_settings``); settings that say
-    how a run is measured, and another method's own settings, are ignored."""
+    """The settings a run folder trained with that differ from today's defaults for its task, method
+    and layouts panel (``panel_task``): {name: (run's, today's)}, both resolved
+    (``saved_run.effective_settings``); settings that say how a run is measured, and another method's
+    own settings, are ignored."""
     mine = saved_run.effective_settings(rundir.read_config(cell))
     env, method = mine["env"], mine["method"]
-    today = config.resolve(config.Config(env=env, goal=mine["goal"], method=method),
+    panel = {"navix_layouts": mine["navix_layouts"]} if mine.get("navix_layouts") else {}
+    today = config.resolve(config.Config(env=env, goal=mine["goal"], method=method, **panel),
                            tasks.is_discrete(env)).to_dict()
     skip = saved_run.MEASUREMENT | {"steps", "desired", "maze"}
     own = {m + "_" for m in config.METHODS if m != method}
@@ -74,9 +86,10 @@ def finals(folders, defaults_only: bool = True) -> dict:
     runs = cells.find_runs(folders)
     if defaults_only:
         runs = [r for r in runs if not off_defaults(r.path)]
+    panel = {r.path.name: panel_task(saved_run.effective_settings(rundir.read_config(r.path))) for r in runs}
     out = {}
     for row in cells.final_metrics(runs):
-        key = (row["task"], row["goal"], row["eval_set"], row["method"])
+        key = (panel.get(row["run"], row["task"]), row["goal"], row["eval_set"], row["method"])
         if key in out:
             raise ValueError(f"two runs at the defaults for {key}: {out[key]['run']} and {row['run']}")
         out[key] = {"values": cells.success_values(row), "steps": int(row["env_steps"]), "seeds": int(row["seeds"]),
