@@ -24,38 +24,12 @@ import numpy as np
 
 from ucgr import envs
 from ucgr.training import diagnostics
-from ucgr.training.diagnostics import CmdLog  # noqa: F401  (the carry's record of commands)
 from ucgr.training import evaluate as evaluation
 from ucgr.config import Config, resolved, validated
 from ucgr.crl import buffer as replay
-from ucgr.crl.learner import Learner, LearnerState
+from ucgr.crl.learner import Learner
 from ucgr import goals as goals_lib
-
-class Episode(NamedTuple):
-    """Where each episode runs on a layout of its own (``Task.drawn``): what the loop keeps of it."""
-    goal: jax.Array       # (E, D) its evaluation goal (Task.episode_goal of its start)
-    start_xy: jax.Array   # (E, 2) its start, for the commanded goals' distance from it
-
-
-class Carry(NamedTuple):
-    learner: LearnerState
-    env: Any              # batched env states (E,)
-    t: jax.Array          # (E,) step within the episode
-    ep_id: jax.Array      # (E,) episode counter per env
-    goal: jax.Array       # (E, D) commanded goal
-    reached: jax.Array    # (E,) bool: the commanded goal was achieved since it was commanded
-    at_goal: jax.Array    # (E,) int32: steps spent at the commanded goal since it was commanded (Go-Explore)
-    commands: jax.Array   # (2,) float32: commands ended and of them reached, over the whole run (MEGA's cut-off)
-    first_found: jax.Array  # (G,) int32: env step at which each evaluation goal was first achieved (-1: not yet)
-    buffer: replay.Buffer
-    strat: Any            # goal-strategy state (a scored pool)
-    key: jax.Array
-    env_steps: jax.Array  # () int32 environment steps so far (all envs)
-    visited: jax.Array    # (cells,) bool: goal cells some achieved goal has visited
-    cmd: diagnostics.CmdLog
-    stats: dict           # sums of update metrics since the last evaluation, and "n"
-    episode: Any          # Episode of each env where layouts are drawn (Task.drawn), else None
-
+from ucgr.training.state import Acting, Carry, Episode
 
 class Trainer:
     """Everything compiled for one configuration. Build with ``make_train(cfg)``."""
@@ -151,8 +125,8 @@ class Trainer:
         explore = cfg.on_reach == "explore"
         learn = jnp.asarray(learning, bool)
 
-        def step(s, k):
-            env, t, ep_id, goal, reached, at_goal, consumed, took, visited, cmd, first_found, steps, episode = s
+        def step(s: Acting, k):
+            env, t, goal, at_goal, cmd, episode = s.env, s.t, s.goal, s.at_goal, s.cmd, s.episode
             k_act, k_reset, k_eps, k_rand = jax.random.split(k, 4)
             if learning is False:
                 action = self.learner.random_action(k_rand, E)
@@ -172,7 +146,7 @@ class Trainer:
             t1 = t + 1
             done = terminated | (t1 >= T)
             # on_reach=next: a reached goal is replaced by this round's proposal at once (the episode goes on)
-            switch = (at & ~consumed & learn & ~done) if cfg.on_reach == "next" else jnp.zeros(E, bool)
+            switch = (at & ~s.consumed & learn & ~done) if cfg.on_reach == "next" else jnp.zeros(E, bool)
             change = done | switch
             fresh = self._reset(k_reset, E)
             where_done = lambda a, b: jnp.where(done.reshape((-1,) + (1,) * (a.ndim - 1)), a, b)
@@ -190,32 +164,32 @@ class Trainer:
                 start_xy = episode.start_xy
                 reach = jnp.ones(E, bool) if task.reachable is None else jax.vmap(task.reachable)(env2, commanded)
             goal2 = jnp.where(change[:, None], commanded, goal)
-            now_reached = reached | at
+            now_reached = s.reached | at
             dist = jnp.linalg.norm(task.goal_xy(commanded) - start_xy, axis=-1)
             cmd = diagnostics.log_commands(cmd, change, commanded, dist, reach)
             cmd = cmd._replace(
                 ended=cmd.ended + counted * jnp.sum(change),
                 ended_reached=cmd.ended_reached + counted * jnp.sum(change & now_reached),
                 steps=cmd.steps + counted * E,
-                at_goal_steps=cmd.at_goal_steps + counted * jnp.sum(at & reached))
-            visited = visited.at[self._cell_index(task.goal_xy(next_goal))].set(True)
-            first_found = jnp.where((first_found < 0) & hit, steps + E, first_found)
-            out = (env.obs, action, next_goal, ep_id)
-            s2 = (env2, jnp.where(done, 0, t1), ep_id + done, goal2,
-                  jnp.where(change, False, now_reached), jnp.where(change, 0, at_goal + at),
-                  consumed | switch, took | change, visited, cmd, first_found, steps + E, episode)
-            return s2, out
+                at_goal_steps=cmd.at_goal_steps + counted * jnp.sum(at & s.reached))
+            out = (env.obs, action, next_goal, s.ep_id)
+            return Acting(env=env2, t=jnp.where(done, 0, t1), ep_id=s.ep_id + done, goal=goal2,
+                          reached=jnp.where(change, False, now_reached), at_goal=jnp.where(change, 0, at_goal + at),
+                          consumed=s.consumed | switch, took=s.took | change,
+                          visited=s.visited.at[self._cell_index(task.goal_xy(next_goal))].set(True), cmd=cmd,
+                          first_found=jnp.where((s.first_found < 0) & hit, s.steps + E, s.first_found),
+                          steps=s.steps + E, episode=episode), out
 
         keys = jax.random.split(key, cfg.unroll_length)
-        s0 = (c.env, c.t, c.ep_id, c.goal, c.reached, c.at_goal, jnp.zeros(E, bool), jnp.zeros(E, bool), c.visited,
-              c.cmd, c.first_found, c.env_steps, c.episode)
-        (env, t, ep_id, goal, reached, at_goal, _, took, visited, cmd, first_found, steps, episode), \
-            (obs, act, ng, eid) = jax.lax.scan(step, s0, keys)
+        s0 = Acting(env=c.env, t=c.t, ep_id=c.ep_id, goal=c.goal, reached=c.reached, at_goal=c.at_goal,
+                    consumed=jnp.zeros(E, bool), took=jnp.zeros(E, bool), visited=c.visited, cmd=c.cmd,
+                    first_found=c.first_found, steps=c.env_steps, episode=c.episode)
+        s, (obs, act, ng, eid) = jax.lax.scan(step, s0, keys)
         buf = replay.insert(c.buffer, obs, act, ng, eid)
-        commands = c.commands + jnp.stack([cmd.ended - c.cmd.ended, cmd.ended_reached - c.cmd.ended_reached])
-        return c._replace(env=env, t=t, ep_id=ep_id, goal=goal, reached=reached, at_goal=at_goal, buffer=buf,
-                          visited=visited, cmd=cmd, commands=commands, first_found=first_found, env_steps=steps,
-                          strat=self.strategy.taken(c.strat, took), episode=episode)
+        commands = c.commands + jnp.stack([s.cmd.ended - c.cmd.ended, s.cmd.ended_reached - c.cmd.ended_reached])
+        return c._replace(env=s.env, t=s.t, ep_id=s.ep_id, goal=s.goal, reached=s.reached, at_goal=s.at_goal,
+                          buffer=buf, visited=s.visited, cmd=s.cmd, commands=commands, first_found=s.first_found,
+                          env_steps=s.steps, strat=self.strategy.taken(c.strat, s.took), episode=s.episode)
 
     # ------------------------------------------------------------------ pieces
     def fresh(self, key) -> Carry:
