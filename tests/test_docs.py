@@ -94,6 +94,22 @@ def test_every_figure_the_docs_show_or_name_is_in_the_repository():
             assert str(p.relative_to(root)) in tracked, f"{p.relative_to(root)} is not tracked by git"
 
 
+def test_every_folder_under_docs_figures_is_named_by_a_page():
+    """No run data that no page cites: each folder under docs/figures is named (or matched by a
+    command's glob) in the README or a docs/ page."""
+    import fnmatch
+    import re
+
+    root = Path(__file__).resolve().parents[1]
+    text = "\n".join(p.read_text() for p in [root / "README.md", *sorted((root / "docs").glob("*.md"))])
+    named = {p.rstrip("/") for p in re.findall(r"(?:docs/)?figures/[\w./=*{},-]+", text)}
+    named = {("docs/" + p if not p.startswith("docs/") else p).split("/")[2] for p in named if p.count("/") >= 2}
+    folders = sorted(d.name for d in (root / "docs" / "figures").iterdir() if d.is_dir())
+    assert folders
+    uncited = [f for f in folders if not any(fnmatch.fnmatch(f, n) or n.startswith("{") and f in n for n in named)]
+    assert not uncited, f"folders under docs/figures no page names: {uncited}"
+
+
 def _frontier_table():
     from ucgr.report import tables
 

@@ -173,7 +173,7 @@ def envs():
         fams = sorted({s.family for s in tasks.specs() if not s.listed})
         label = "other Navix sizes" if fams == ["navix"] else "other tasks"
         click.echo(f"{label}: " + ", ".join(others))
-    click.echo("Navix: one fixed layout per task, Navix's reset from PRNGKey(0); --layout-seed N draws another")
+    click.echo("Navix: a new layout every episode (--navix-layouts random), or one fixed draw (fixed, --layout-seed N)")
     click.echo("default update ratio per family (--updates-per-round; the paper: 1 update per 16 env steps):")
     for fam, spec in tasks.families().items():
         click.echo(f"  {fam:10s} {ratio_text(resolve(Config(env=spec.name), spec.discrete))}")

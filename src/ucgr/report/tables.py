@@ -35,7 +35,7 @@ from ucgr.runs import saved as saved_run
 
 # The settings a row of ``table`` may show as a column (only those that differ between its rows).
 SETTING_COLUMNS = ("on_reach", "stagger", "infonce", "gamma", "mega_q_adaptive", "ucgr_subset", "ucgr_candidates",
-            "updates_per_round", "navix_goal", "navix_goal_input")
+            "updates_per_round", "navix_layouts", "navix_obs", "navix_goal", "navix_goal_input")
 
 
 def _rows(cell: Path):

@@ -86,10 +86,12 @@ def finals(folders, defaults_only: bool = True) -> dict:
     runs = cells.find_runs(folders)
     if defaults_only:
         runs = [r for r in runs if not off_defaults(r.path)]
-    panel = {r.path.name: panel_task(saved_run.effective_settings(rundir.read_config(r.path))) for r in runs}
+    by_panel = {}
+    for r in runs:
+        by_panel.setdefault(panel_task(saved_run.effective_settings(rundir.read_config(r.path))), []).append(r)
     out = {}
-    for row in cells.final_metrics(runs):
-        key = (panel.get(row["run"], row["task"]), row["goal"], row["eval_set"], row["method"])
+    for panel, row in [(p, row) for p, group in by_panel.items() for row in cells.final_metrics(group)]:
+        key = (row["task"] + panel[len(row["task"]):], row["goal"], row["eval_set"], row["method"])
         if key in out:
             raise ValueError(f"two runs at the defaults for {key}: {out[key]['run']} and {row['run']}")
         out[key] = {"values": cells.success_values(row), "steps": int(row["env_steps"]), "seeds": int(row["seeds"]),
