@@ -48,9 +48,11 @@ CLAIMS = [
                              ("KeyCorridor S3R2: UCGR ahead of CRL and MEGA", "navix-keycorridor-s3r2", ("crl", "mega")),
                              ("KeyCorridor S3R3: UCGR ahead of CRL and MEGA", "navix-keycorridor-s3r3", ("crl", "mega")))]
 # Not the paper's: does MinLSE's choice of goal beat a uniform achieved goal (the control)?
-CONTROL = [(t + panel, "substate", NAVIX_SET, "ucgr", "achieved") for panel in ("", FIXED) for t in MAIN_TASKS
-           if not (panel and t == "navix-empty")] + \
-          [(HARDEST, "substate", es, "ucgr", "achieved") for es in ("easy", "hard")]
+CONTROL = [("control, layouts drawn", "MinLSE's choice ahead of a uniform achieved goal",
+            [(t, "substate", NAVIX_SET, "ucgr", "achieved") for t in MAIN_TASKS if t != "navix-empty"]),
+           ("control, one map", "MinLSE's choice ahead of a uniform achieved goal",
+            [(t + ("" if t == "navix-empty" else FIXED), "substate", NAVIX_SET, "ucgr", "achieved") for t in MAIN_TASKS]
+            + [(HARDEST, "substate", es, "ucgr", "achieved") for es in ("easy", "hard")])]
 
 
 def panel_task(settings: dict) -> str:
@@ -141,8 +143,7 @@ def claims_table(folders, claims=None) -> str:
     data = finals(folders)
     md = ["| claim | comparison | set | steps per seed | seeds (X, Y) | P(X > Y) [95% CI] | p: X above Y / Y above X "
           "| verdict |", "|---|---|---|---|---|---|---|---|"]
-    for name, text, comps in (claims or CLAIMS + [("control", "MinLSE's choice ahead of a uniform achieved goal",
-                                                    CONTROL)]):
+    for name, text, comps in (claims or CLAIMS + CONTROL):
         judged = judge(data, comps)
         verdict = combine([j["verdict"] for j in judged])
         for i, j in enumerate(judged):
