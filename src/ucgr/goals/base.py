@@ -47,6 +47,9 @@ class GoalStrategy(NamedTuple):
     # taken(state, mask (E,)) -> state, after a round's steps: the envs in ``mask`` took their proposal
     # (a strategy whose proposals are drawn afresh every round needs nothing here)
     taken: Callable[..., Any] = lambda state, mask: state
+    # True: each env is commanded its own episode's evaluation goal (Task.episode_goal of its start)
+    # where layouts are drawn, read when the episode starts; ``propose``, drawn once a round, cannot see it
+    per_episode: bool = False
 
 
 def pooled(name, init, refresh, score, subset: int, warm=None) -> GoalStrategy:

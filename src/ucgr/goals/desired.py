@@ -18,14 +18,6 @@ class Pool(NamedTuple):
     scores: jax.Array
 
 
-class EpisodeGoals(GoalStrategy):
-    """A strategy that commands each env its own episode's evaluation goal (``Task.episode_goal`` of
-    the episode's start state) in place of ``propose``'s: the training loop reads it when the episode
-    starts, where ``propose``, drawn once a round for every env, cannot see the new layout."""
-
-    per_episode = True
-
-
 # Width of the Gaussians drawn around desired goals in the pictures' heatmap (maze cells).
 _PICTURE_SIGMA = 0.25
 
@@ -47,4 +39,4 @@ def make(cfg, task, learner) -> GoalStrategy:
         return -jax.nn.logsumexp(-0.5 * d2 / sigma ** 2, axis=1)
 
     strategy = pooled("crl", init, refresh, score, subset=1)
-    return EpisodeGoals(*strategy) if task.drawn else strategy
+    return strategy._replace(per_episode=True) if task.drawn else strategy

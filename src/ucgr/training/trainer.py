@@ -41,7 +41,7 @@ class Trainer:
         self.learner = Learner(cfg, task)
         self.strategy = goals_lib.make(cfg, task, self.learner)
         # crl on a distribution of layouts commands each env its own episode's evaluation goal
-        self.per_episode = task.drawn and getattr(self.strategy, "per_episode", False)
+        self.per_episode = task.drawn and self.strategy.per_episode
         self.cap = replay.capacity_steps(cfg.buffer_size, cfg.num_envs, cfg.unroll_length)
         self.rounds_per_eval = cfg.rounds_per_eval
         self.total_rounds = self.rounds_per_eval * cfg.num_evals
