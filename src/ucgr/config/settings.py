@@ -1,22 +1,20 @@
-"""Every setting of a training run, its default, its range, and validation.
+"""Every setting of a training run: its default, its help text and the range or choices it must lie in.
 
-One frozen dataclass is the single source of truth: the command line builds one flag per field
-from it, configuration files use the same keys, and ``validate`` checks every field before any
-JAX compilation happens, so bad input costs the user nothing.
+One frozen dataclass is the single source of truth: the command line builds one flag per field from
+it, and configuration files use the same keys.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
-import weakref
 from dataclasses import dataclass, field, fields
-from typing import Any, Optional
+from typing import Optional
 
+from ucgr.config.defaults import family_default
 from ucgr.envs import registry as _tasks
-from ucgr.errors import ConfigError, closest
 from ucgr.envs.spec import (ANT_PIPELINES, GOAL_SPACES, NAVIX_GOAL_INPUTS, NAVIX_GOALS,  # noqa: F401  (the
-                           NAVIX_LAYOUT_DEFAULTS, NAVIX_LAYOUTS, NAVIX_OBS, TaskOptions)  # tasks' choices)
+                           NAVIX_LAYOUT_DEFAULTS, NAVIX_LAYOUTS, NAVIX_OBS)  # tasks' choices)
 
 METHODS = ("ucgr", "crl", "mega", "achieved")
 ENERGIES = ("l2", "dot")
@@ -161,7 +159,7 @@ class Config:
     @property
     def n_envs(self) -> int:
         """``num_envs``, or the task family's default where it is unset (resolved or not)."""
-        return self.num_envs if self.num_envs is not None else _family_default("num_envs", self.env)
+        return self.num_envs if self.num_envs is not None else family_default("num_envs", self.env)
 
     @property
     def steps_per_round(self) -> int:
@@ -183,218 +181,3 @@ if _tasks.find(SETTINGS["env"].default) is None:
     raise ImportError(f"the default task {SETTINGS['env'].default!r} is not in the task registry")
 if SETTINGS["goal"].default not in GOAL_SPACES or SETTINGS["pipeline"].default not in ANT_PIPELINES:
     raise ImportError("the default goal space or ant pipeline is not one of the task registry's")
-
-
-# Settings whose default (None) depends on the task's action space: (continuous, discrete).
-ACTION_SPACE_DEFAULTS = {
-    "gamma": (0.99, 0.9),
-    "infonce": ("forward", "symmetric"),
-    "hidden": (256, 128),
-    "critic_lr": (3e-4, 1e-3),
-    "actor_lr": (3e-4, 1e-3),
-    "sa_encoder": ("concat", "heads"),
-    "actor_random_goals": (0.0, 0.5),
-    "explore_eps": (0.0, 0.2),
-    "alpha_init": (1.0, 0.05),
-    "actor_logit_cap": (None, 4.0),
-    # A deterministic gridworld with one fixed layout makes every greedy evaluation episode the same, so
-    # greedy success is 0 or 1; sampled actions make it the paper's proportion over parallel agents.
-    "eval_policy": ("greedy", "sample"),
-}
-
-# Settings whose default (None) depends on the task family: each task's spec holds it (ucgr.envs.registry).
-# The update ratio is chosen per family by measured time to success on the CPU (README).
-FAMILY_DEFAULTS = {
-    "updates_per_round": {fam: spec.updates_per_round for fam, spec in _tasks.families().items()},
-    "num_envs": {fam: spec.num_envs for fam, spec in _tasks.families().items()},
-    "on_reach": {fam: spec.on_reach for fam, spec in _tasks.families().items()},
-    "ucgr_subset": {fam: spec.ucgr_subset for fam, spec in _tasks.families().items()},
-}
-# Settings whose default (None) depends on the task and whether its layouts are drawn (TaskOptions.for_task).
-LAYOUT_DEFAULTS = ("navix_layouts", *NAVIX_LAYOUT_DEFAULTS)
-# JaxGCRL's CRL, the paper's backbone: about one update of batch 256 per 16 environment steps.
-PAPER_STEPS_PER_UPDATE = 16
-
-
-def paper_updates_per_round(steps_per_round: int) -> int:
-    """The updates per round that give the paper's ratio for rounds of ``steps_per_round`` env steps."""
-    return max(1, steps_per_round // PAPER_STEPS_PER_UPDATE)
-
-
-def family(env: str) -> str:
-    """The task's family (its spec's; the part of the name before '-' for a name the registry lacks)."""
-    return _tasks.family(env)
-
-
-def _family_default(name: str, env: str):
-    spec = _tasks.find(env)
-    if spec is not None:
-        return getattr(spec, name)
-    # A task the registry does not know (validation names it): the spec's own default meanwhile.
-    return FAMILY_DEFAULTS[name].get(family(env), _tasks.TaskSpec.__dataclass_fields__[name].default)
-
-
-def for_actions(cfg: "Config", name: str, discrete: bool):
-    """The value of setting ``name`` for a task with discrete or continuous actions: the one set,
-    else ``ACTION_SPACE_DEFAULTS``."""
-    v = getattr(cfg, name)
-    return v if v is not None else ACTION_SPACE_DEFAULTS[name][int(bool(discrete))]
-
-
-def resolve(cfg: "Config", discrete: bool) -> "Config":
-    """``cfg`` with every setting of ``ACTION_SPACE_DEFAULTS`` left unset given its value for this
-    action space (and those of ``FAMILY_DEFAULTS`` and ``LAYOUT_DEFAULTS`` for its task). The trainer and the learner work on the resolved copy; a run's ``config.json``
-    keeps what the user set."""
-    kw = {name: for_actions(cfg, name, discrete) for name in ACTION_SPACE_DEFAULTS}
-    for name, by_family in FAMILY_DEFAULTS.items():
-        if getattr(cfg, name) is None:
-            kw[name] = _family_default(name, cfg.env)
-    if cfg.ucgr_subset is None:   # the family's subset, at most the batch it is drawn from
-        kw["ucgr_subset"] = min(kw["ucgr_subset"], cfg.batch_size)
-    spec = _tasks.find(cfg.env)
-    if spec is not None:
-        opts = TaskOptions.of(cfg).for_task(spec, cfg.goal)
-        kw |= {name: getattr(opts, name) for name in LAYOUT_DEFAULTS if getattr(cfg, name) is None}
-    out = cfg.replace(**kw)
-    _RESOLVED.add(out)
-    return out
-
-
-# Configs that validate and resolve returned: each is checked and resolved once per run, and the
-# result passed down (a value equal to one returned is that result).
-_VALIDATED: "weakref.WeakSet[Config]" = weakref.WeakSet()
-_RESOLVED: "weakref.WeakSet[Config]" = weakref.WeakSet()
-
-
-def validated(cfg: "Config") -> "Config":
-    """``cfg`` validated: as it is where ``validate`` returned it already, else through ``validate``."""
-    return cfg if cfg in _VALIDATED else validate(cfg)
-
-
-def resolved(cfg: "Config", discrete: bool) -> "Config":
-    """``cfg`` resolved: as it is where ``resolve`` returned it already, else through ``resolve``."""
-    return cfg if cfg in _RESOLVED else resolve(cfg, discrete)
-
-
-def ratio_text(cfg: "Config") -> str:
-    """'256 updates per round of 256 envs x 16 steps: 1 update per 16 env steps' (``cfg`` resolved)."""
-    return (f"{cfg.updates_per_round} updates per round of {cfg.n_envs} envs x {cfg.unroll_length} steps: "
-            f"1 update per {cfg.steps_per_round / cfg.updates_per_round:g} env steps")
-
-
-def from_dict(d: dict) -> Config:
-    """Build a Config from a mapping (a config file or keyword arguments); reject unknown keys."""
-    kw = {}
-    for k, v in d.items():
-        key = k.replace("-", "_")
-        if key not in SETTINGS:
-            raise ConfigError(f"unknown setting '{k}'{closest(key, SETTINGS)}")
-        kw[key] = _coerce(key, v)
-    return Config(**kw)
-
-
-def _coerce(key: str, v: Any) -> Any:
-    f = SETTINGS[key]
-    typ = f.type if isinstance(f.type, str) else str(f.type)
-    if v is None:
-        return None
-    try:
-        if typ.startswith("bool"):
-            if isinstance(v, str):
-                if v.lower() in ("1", "true", "yes", "on"):
-                    return True
-                if v.lower() in ("0", "false", "no", "off"):
-                    return False
-                raise ValueError
-            return bool(v)
-        if "int" in typ:
-            if isinstance(v, float) and not v.is_integer():
-                raise ValueError
-            if isinstance(v, bool):
-                raise ValueError
-            return int(v)
-        if "float" in typ:
-            if isinstance(v, bool):
-                raise ValueError
-            return float(v)
-        return str(v)
-    except (TypeError, ValueError):
-        kind = typ.replace("Optional[", "").rstrip("]")
-        raise ConfigError(f"setting '{key}' must be {kind}, got {v!r}") from None
-
-
-def validate(cfg: Config) -> Config:
-    """Check every setting against its range, then the settings against each other and the task.
-
-    Raises ConfigError with a one-line message. Runs before anything is compiled.
-    """
-    for f in fields(cfg):
-        v = getattr(cfg, f.name)
-        m = f.metadata
-        if v is None:
-            continue
-        if m["choices"] is not None and v not in m["choices"]:
-            raise ConfigError(f"{f.name} must be one of {', '.join(m['choices'])}; got '{v}'")
-        lo, hi = m["lo"], m["hi"]
-        if lo is not None and (v <= lo if m["lo_open"] else v < lo):
-            rel = ">" if m["lo_open"] else ">="
-            raise ConfigError(f"{f.name} must be {rel} {lo}; got {v}")
-        if hi is not None and v > hi:
-            raise ConfigError(f"{f.name} must be <= {hi}; got {v}")
-    if cfg.gamma is not None and cfg.gamma >= 1.0:
-        raise ConfigError(f"gamma must be < 1; got {cfg.gamma}")
-    if cfg.batch_size > cfg.buffer_size:
-        raise ConfigError(f"batch_size ({cfg.batch_size}) is larger than buffer_size ({cfg.buffer_size})")
-    if cfg.buffer_size < 2 * cfg.steps_per_round:
-        raise ConfigError(
-            f"buffer_size ({cfg.buffer_size}) must hold at least two rounds of "
-            f"num_envs*unroll_length = {2 * cfg.steps_per_round} transitions")
-    if cfg.prefill_steps < cfg.batch_size:
-        raise ConfigError(f"prefill_steps ({cfg.prefill_steps}) must be at least batch_size ({cfg.batch_size})")
-    need = cfg.prefill_steps + cfg.steps_per_round * cfg.num_evals
-    if cfg.steps < need:
-        raise ConfigError(
-            f"steps ({cfg.steps}) too few for {cfg.num_evals} evaluations: need at least prefill_steps + "
-            f"num_evals*num_envs*unroll_length = {need}")
-    if cfg.ucgr_candidates == "batch" and cfg.ucgr_subset is not None and cfg.ucgr_subset > cfg.batch_size:
-        raise ConfigError(f"ucgr_subset ({cfg.ucgr_subset}) is larger than the candidate batch ({cfg.batch_size})")
-    if cfg.devices > 1 and (cfg.n_envs % cfg.devices or cfg.batch_size % cfg.devices):
-        raise ConfigError(f"num_envs ({cfg.n_envs}) and batch_size ({cfg.batch_size}) must be divisible by "
-                          f"devices ({cfg.devices})")
-    if cfg.mega_q_cutoff is not None and int(cfg.mega_q_cutoff * cfg.mega_candidates) >= cfg.mega_candidates:
-        raise ConfigError(f"mega_q_cutoff ({cfg.mega_q_cutoff}) would drop all {cfg.mega_candidates} candidates")
-    # The task itself (name, goal space, maze file) is checked by the registry, also without compiling.
-    _tasks.check(cfg.env, cfg.goal, TaskOptions.of(cfg), cfg.sa_encoder, cfg.eval_policy)
-    _VALIDATED.add(cfg)
-    return cfg
-
-
-def load_config_file(path: str) -> dict:
-    """The settings of a TOML, YAML or JSON file (a mapping), or a one-line ConfigError."""
-    from pathlib import Path
-
-    p = Path(path)
-    if not p.is_file():
-        raise ConfigError(f"config file not found: {path}")
-    text = p.read_text()
-    try:
-        if p.suffix == ".toml":
-            import tomllib
-
-            data = tomllib.loads(text)
-        elif p.suffix in (".yaml", ".yml"):
-            import yaml
-
-            data = yaml.safe_load(text) or {}
-        elif p.suffix == ".json":
-            data = json.loads(text)
-        else:
-            raise ConfigError(f"config file must be .toml, .yaml, .yml or .json: {path}")
-    except ConfigError:
-        raise
-    except Exception as e:  # a parse error of any of the three formats
-        msg = str(e).splitlines()[0] if str(e) else type(e).__name__
-        raise ConfigError(f"cannot parse {path}: {msg}") from None
-    if not isinstance(data, dict):
-        raise ConfigError(f"config file {path} must hold a mapping of settings")
-    return data
