@@ -28,5 +28,13 @@ def test_bench_writes_figures(tmp_path):
     round_s = 16 * 8 / r["train/seeds=1"]["per_sec"]
     assert r["round_shares"]["updates"] == pytest.approx(2 / r["updates"]["per_sec"] / round_s)
     assert r["round_shares"]["acting"] == pytest.approx(16 * 8 / r["acting"]["per_sec"] / round_s)
+    # the plain matmul at the update's widest shapes (batch 32, the network's input width, hidden 32):
+    # 2 rounds x 2 updates of it per call, its rate in FLOP/s, and the update's rate as a share of it
+    mm = r["matmul"]
+    b, w, h = mm["batch_width_hidden"]
+    assert (b, h) == (32, 32) and w >= 2
+    assert mm["per_sec"] * mm["median_s"] == pytest.approx(2 * 2 * 4 * b * w * h)
+    assert r["update_share_of_matmul_rate"] == pytest.approx(
+        r["updates"]["flops_each"] * r["updates"]["per_sec"] / mm["per_sec"])
     assert res["memory"]["host_peak_rss_mib"] > 0
     assert r["env_steps_per_update"] == 16 * 8 / 2

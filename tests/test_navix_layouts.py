@@ -268,6 +268,25 @@ def test_train_on_random_fourrooms_trains_and_evaluates(tmp_path):
         assert r["easy/success"] in {i / 8 for i in range(9)} and r["curriculum/commanded_reachable"] == 1.0
         assert r["curriculum/goals_commanded"] > 0
     assert json.loads((d / "config.json").read_text())["navix_layouts"] == "random"
+    # the render runs evaluation layouts, each episode towards its own goal, each drawn over its own walls
+    from ucgr.report.render import render
+
+    out = render(d, episodes=3, echo=lambda *_: None)
+    assert out["png"].is_file() and set(out["success"]) == {"easy", "hard"}
+    assert len({tuple(g) for g in out["goals"].tolist()}) > 1
+
+
+def test_layout_of_draws_each_start_over_its_own_walls(tasks, starts):
+    """``Task.layout_of``: a start observation's Layout has that draw's walls and its start cell."""
+    t, obs = tasks["navix-fourrooms"], np.asarray(starts["navix-fourrooms"].obs[:16])
+    grids = set()
+    for o in obs:
+        lay = t.layout_of(o)
+        tags = np.round(o.reshape(t.layout.height, t.layout.width, 3)[..., 0] * CHANNEL_MAX[0]).astype(int)
+        assert np.array_equal(np.array([[ch == "#" for ch in row] for row in lay.grid]), tags == TAG_WALL)
+        assert lay.grid[int(o.reshape(-1, 3)[:, 0].argmax() // lay.width)].count("R") == 1
+        grids.add(lay.grid)
+    assert len(grids) > 8 and envs.make("navix-fourrooms", navix_layouts="fixed").layout_of is None
 
 
 # ------------------------------------------------------------------ the fixed draw of --layout-seed

@@ -19,7 +19,8 @@ import logging
 import sys
 
 from ucgr import envs
-from ucgr.config import Config, from_dict
+from ucgr.config.checks import from_dict
+from ucgr.config.settings import Config
 from ucgr.errors import ConfigError
 
 

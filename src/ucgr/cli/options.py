@@ -7,7 +7,8 @@ from dataclasses import MISSING, fields
 
 import click
 
-from ucgr.config import SETTINGS, Config, from_dict, load_config_file, validate
+from ucgr.config.checks import from_dict, load_config_file, validate
+from ucgr.config.settings import SETTINGS, Config
 from ucgr.errors import ConfigError
 from ucgr.runs.saved import resume_settings
 

@@ -8,7 +8,8 @@ from pathlib import Path
 import click
 
 from ucgr.cli.options import build_config, config_options, int_list, resume_config
-from ucgr.config import METHODS, Config, ratio_text, resolve
+from ucgr.config.defaults import ratio_text, resolve
+from ucgr.config.settings import METHODS, Config
 from ucgr.envs import registry as tasks
 from ucgr.errors import ConfigError
 

@@ -59,7 +59,7 @@ def family_default(name: str, env: str):
     if spec is not None:
         return getattr(spec, name)
     # A task the registry does not know (validation names it): the spec's own default meanwhile.
-    return FAMILY_DEFAULTS[name].get(family(env), _tasks.TaskSpec.__dataclass_fields__[name].default)
+    return FAMILY_DEFAULTS[name].get(_tasks.family(env), _tasks.TaskSpec.__dataclass_fields__[name].default)
 
 
 def for_actions(cfg, name: str, discrete: bool):

@@ -13,7 +13,7 @@ import jax
 import jax.numpy as jnp
 import optax
 
-from ucgr.config import resolved
+from ucgr.config.defaults import resolved
 from ucgr.crl import losses
 from ucgr.crl.buffer import Batch
 from ucgr.crl.networks import CategoricalActor, Critic, GaussianActor, energy, gaussian_sample, paired_energy

@@ -65,6 +65,8 @@ class Task:
     # with episode_goal: (state, goal) -> bool, whether the goal can be achieved in the state's layout
     # (curriculum/commanded_reachable); None: one layout, whose commanded goals all can
     reachable: Optional[Callable[[EnvState, jax.Array], jax.Array]] = None
+    # with episode_goal: a start observation (numpy) -> the Layout of its episode's draw (pictures)
+    layout_of: Optional[Callable[[np.ndarray], Any]] = None
 
     @property
     def drawn(self) -> bool:

@@ -5,7 +5,7 @@ desired goals, ``ucgr`` MinLSE's least reachable achieved goal, ``mega`` the low
 ``achieved`` a uniformly random achieved goal (the control).
 """
 
-from ucgr.config import resolved
+from ucgr.config.defaults import resolved
 from ucgr.goals import achieved, desired, mega, minlse
 from ucgr.goals.base import GoalStrategy, RefreshContext, select
 

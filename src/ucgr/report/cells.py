@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ucgr.config import METHODS
+from ucgr.config.settings import METHODS
 from ucgr.envs import registry as tasks
 from ucgr.report import stats
 from ucgr.runs import files as rundir

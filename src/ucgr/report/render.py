@@ -19,6 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ucgr.errors import ConfigError
+from ucgr.training.evaluate import layout_keys
 
 
 class _Frame(NamedTuple):
@@ -35,7 +36,8 @@ def load_run(run_dir: Path):
 
 def rollout(trainer, actor, goals, key, steps: int):
     """Deterministic-policy episodes towards ``goals`` (N, D): per-step obs (T+1, N, obs) and, for
-    the ant, body transforms (T+1, N, bodies, ...) for the HTML viewer; also success (T, N)."""
+    the ant, body transforms (T+1, N, bodies, ...) for the HTML viewer; also success (T, N) and the
+    goals (a task that draws its layouts: each episode's own, on evaluation layouts)."""
     task = trainer.task
     keep_x = hasattr(task, "brax_sys")
 
@@ -44,7 +46,11 @@ def rollout(trainer, actor, goals, key, steps: int):
 
     @jax.jit
     def run(actor, goals, key):
-        env = jax.vmap(task.reset)(jax.random.split(key, goals.shape[0]))
+        keys = jax.random.split(key, goals.shape[0])
+        # a task that draws its layouts: evaluation layouts, each episode commanded its own goal
+        env = jax.vmap(task.reset)(layout_keys(keys, evaluation=True) if task.drawn else keys)
+        if task.drawn:
+            goals = jax.vmap(task.episode_goal)(env)
 
         def step(env, _):
             act = trainer.learner.act(actor, env.obs, goals, None, deterministic=True)
@@ -55,7 +61,7 @@ def rollout(trainer, actor, goals, key, steps: int):
         first = jax.tree.map(lambda a: a[None], (env.obs, xs(env)))
         obs = jnp.concatenate([first[0], obs])
         x = jax.tree.map(lambda a, b: jnp.concatenate([a, b]), first[1], x)
-        return obs, succ, x
+        return obs, succ, x, goals
 
     return jax.device_get(run(actor, goals, key))
 
@@ -73,17 +79,23 @@ def write_html(sys, pos, rot, path: Path, every: int = 1) -> Path:
 
 
 def trajectories_png(task, obs, goals, success, labels, path: Path, title: str = "") -> Path:
-    """Top-down x-y paths (obs (T, N, >=2)) over the maze, one colour per episode."""
+    """Top-down x-y paths (obs (T, N, >=2)) over the maze, one colour per episode; where the task
+    draws a layout per episode (``task.layout_of``), one panel per episode over its own layout."""
     import matplotlib.pyplot as plt
 
     from ucgr.runs.frames import _draw_walls
 
-    lay, size = task.layout, task.cell_size
-    fig, ax = plt.subplots(figsize=(3.5 + 0.7 * lay.width, 1.0 + 0.7 * lay.height), dpi=100)
-    ext = _draw_walls(ax, lay, size)
-    colors = plt.cm.tab10(np.arange(obs.shape[1]) % 10)
+    lay, size, N = task.layout, task.cell_size, obs.shape[1]
+    own = task.layout_of is not None
+    fig, axes = plt.subplots(1, N if own else 1, squeeze=False, dpi=100,
+                             figsize=((1.0 + 0.45 * lay.width) * N + 2.5 if own else 3.5 + 0.7 * lay.width,
+                                      1.0 + (0.45 if own else 0.7) * lay.height))
+    colors = plt.cm.tab10(np.arange(N) % 10)
     gxy = np.asarray(task.goal_xy(np.asarray(goals)))
-    for n in range(obs.shape[1]):
+    exts = [_draw_walls(ax, task.layout_of(np.asarray(obs[0, n])) if own else lay, size)
+            for n, ax in enumerate(axes[0])]
+    for n in range(N):
+        ax = axes[0, n if own else 0]
         xy = np.asarray(task.goal_xy(task.goal_of(obs[:, n])))
         ok = bool(np.any(success[:, n]))
         ax.plot(xy[:, 1], xy[:, 0], color=colors[n], lw=1.0, alpha=0.85, zorder=3,
@@ -91,15 +103,17 @@ def trajectories_png(task, obs, goals, success, labels, path: Path, title: str =
         ax.scatter([xy[-1, 1]], [xy[-1, 0]], color=colors[n], s=14, zorder=4)
         ax.scatter([gxy[n, 1]], [gxy[n, 0]], color=colors[n], marker="*" if ok else "X", s=120,
                    edgecolors="black", linewidths=0.6, zorder=5)
-    st = task.start_xy
-    ax.scatter([st[1]], [st[0]], s=80, c="orange", marker="o", edgecolors="black", zorder=6, label="start")
-    ax.set_xlim(ext[0], ext[1])
-    ax.set_ylim(ext[2], ext[3])
-    ax.set_aspect("equal")
-    ax.set_xlabel("y")
-    ax.set_ylabel("x")
-    ax.set_title(title, fontsize=9)
-    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=6)
+    for n, (ax, ext) in enumerate(zip(axes[0], exts)):
+        st = np.asarray(task.goal_xy(task.goal_of(obs[0, n]))) if own else task.start_xy
+        ax.scatter([st[1]], [st[0]], s=80, c="orange", marker="o", edgecolors="black", zorder=6,
+                   label="start" if n == 0 else None)
+        ax.set_xlim(ext[0], ext[1])
+        ax.set_ylim(ext[2], ext[3])
+        ax.set_aspect("equal")
+        ax.set_xlabel("y")
+        ax.set_ylabel("x")
+    fig.suptitle(title, fontsize=9)
+    fig.legend(loc="upper right", fontsize=6)
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -109,7 +123,8 @@ def trajectories_png(task, obs, goals, success, labels, path: Path, title: str =
 
 
 def render(run_dir, episodes: int = 3, steps: int = 0, seed: int = 0, every: int = 2, echo=print) -> dict:
-    """Write the run's renders; returns {"png": path, "html": path or None, "success": {...}}."""
+    """Write the run's renders; returns {"png": path, "html": path or None, "success": {...}, "goals":
+    the episodes' goals (N, D)}."""
     run_dir = Path(run_dir)
     trainer, carry = load_run(run_dir)
     task = trainer.task
@@ -117,15 +132,21 @@ def render(run_dir, episodes: int = 3, steps: int = 0, seed: int = 0, every: int
         raise ConfigError(f"task {task.name} has no maze layout to draw")
     steps = steps or task.episode_length
     goals, labels = [], []
-    for s in ("easy", "hard"):
+    for s in (("easy",) if task.drawn else ("easy", "hard")):   # drawn: one set, each episode's own goal
+        if task.drawn:
+            goals.append(np.repeat(np.asarray(task.eval_goals[s][:1], np.float32), episodes, axis=0))
+            labels += [s] * episodes
+            continue
         g = np.asarray(task.eval_goals[s], np.float32)
         pick = np.linspace(0, len(g) - 1, min(episodes, len(g))).round().astype(int)
         goals.append(g[pick])
         labels += [s] * len(pick)
     goals = np.concatenate(goals)
-    obs, succ, x = rollout(trainer, carry.learner.actor, jnp.asarray(goals), jax.random.PRNGKey(seed), steps)
+    obs, succ, x, goals = rollout(trainer, carry.learner.actor, jnp.asarray(goals), jax.random.PRNGKey(seed), steps)
     out = run_dir / "render"
-    rates = {s: float(np.mean([np.any(succ[:, n]) for n in range(len(labels)) if labels[n] == s])) for s in ("easy", "hard")}
+    rates = {s: float(np.mean([np.any(succ[:, n]) for n in range(len(labels)) if labels[n] == s]))
+             for s in dict.fromkeys(labels)}
+    rates.setdefault("hard", rates["easy"])   # one evaluation set (Navix): easy and hard are the same
     png = trajectories_png(task, obs, goals, succ, labels, out / "trajectories.png",
                            title=f"{task.name} {trainer.cfg.method} ({task.goal_space} goals): "
                                  f"{steps} steps, easy {rates['easy']:.2f}, hard {rates['hard']:.2f}")
@@ -138,4 +159,4 @@ def render(run_dir, episodes: int = 3, steps: int = 0, seed: int = 0, every: int
         rot = np.concatenate([rot[:, n] for n in range(rot.shape[1])])
         html_path = write_html(task.brax_sys, pos, rot, out / "episodes.html", every=every)
         echo(f"wrote {html_path} ({len(labels)} episodes of {steps} steps, one after another)")
-    return {"png": png, "html": html_path, "success": rates}
+    return {"png": png, "html": html_path, "success": rates, "goals": np.asarray(goals)}

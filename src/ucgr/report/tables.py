@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ucgr.config import Config
+from ucgr.config.settings import Config
 from ucgr.report import verdicts
 from ucgr.runs import saved as saved_run
 

@@ -14,7 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ucgr import config
+from ucgr.config.defaults import resolve
+from ucgr.config.settings import METHODS, Config
 from ucgr.envs import registry as tasks
 from ucgr.envs.navix.registry import MAIN_TASKS
 from ucgr.report import cells, stats
@@ -73,10 +74,10 @@ def off_defaults(cell: Path) -> dict:
     mine = saved_run.effective_settings(rundir.read_config(cell))
     env, method = mine["env"], mine["method"]
     panel = {"navix_layouts": mine["navix_layouts"]} if mine.get("navix_layouts") else {}
-    today = config.resolve(config.Config(env=env, goal=mine["goal"], method=method, **panel),
+    today = resolve(Config(env=env, goal=mine["goal"], method=method, **panel),
                            tasks.is_discrete(env)).to_dict()
     skip = saved_run.MEASUREMENT | {"steps", "desired", "maze"}
-    own = {m + "_" for m in config.METHODS if m != method}
+    own = {m + "_" for m in METHODS if m != method}
     return {k: (v, today[k]) for k, v in mine.items()
             if k not in skip and not any(k.startswith(o) for o in own) and v != today[k]}
 

@@ -19,7 +19,7 @@ from pathlib import Path
 
 from importlib.util import find_spec
 
-from ucgr.config import LOGGERS  # noqa: F401  (the choices, with the other settings)
+from ucgr.config.settings import LOGGERS  # noqa: F401  (the choices, with the other settings)
 from ucgr.errors import ConfigError
 
 _PACKAGE = {"tensorboard": "tensorboardX", "wandb": "wandb"}

@@ -8,8 +8,9 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from ucgr.config import (ACTION_SPACE_DEFAULTS, EVAL_SETS, FAMILY_DEFAULTS, LAYOUT_DEFAULTS, SETTINGS, Config,
-                         from_dict, resolve, validate)
+from ucgr.config.checks import from_dict, validate
+from ucgr.config.defaults import ACTION_SPACE_DEFAULTS, FAMILY_DEFAULTS, LAYOUT_DEFAULTS, resolve
+from ucgr.config.settings import EVAL_SETS, SETTINGS, Config
 from ucgr.envs import registry as _tasks
 from ucgr.errors import ConfigError, closest
 from ucgr.runs.files import CONFIG, read_run

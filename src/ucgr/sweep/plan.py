@@ -34,7 +34,8 @@ from ucgr.runs import files as rundir
 from ucgr.runs import saved as saved_run
 from ucgr.runs.files import DONE  # noqa: F401  (sw.DONE: a finished cell's marker, for callers)
 from ucgr.envs import registry as tasks
-from ucgr.config import Config, EVAL_SETS, SETTINGS, from_dict, load_config_file, validate
+from ucgr.config.checks import from_dict, load_config_file, validate
+from ucgr.config.settings import Config, EVAL_SETS, SETTINGS
 from ucgr.errors import ConfigError, DiskFull, SweepFailed, closest
 
 log = logging.getLogger(__name__)

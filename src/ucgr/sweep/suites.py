@@ -20,7 +20,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from ucgr.config import METHODS
+from ucgr.config.settings import METHODS
 from ucgr.envs.navix.registry import MAIN_TASKS as _NAVIX
 
 SCALES = ("smoke", "cpu", "paper")
@@ -59,7 +59,8 @@ class Suite:
 def _paper_ratio() -> dict:
     """The paper's update ratio (JaxGCRL's CRL: one update per 16 env steps) with JaxGCRL's 256
     environments, for every family (a GPU's sizes, not the CPU defaults)."""
-    from ucgr.config import Config, paper_updates_per_round
+    from ucgr.config.defaults import paper_updates_per_round
+    from ucgr.config.settings import Config
 
     cfg = Config(num_envs=256)
     return dict(num_envs=cfg.num_envs, updates_per_round=paper_updates_per_round(cfg.steps_per_round))

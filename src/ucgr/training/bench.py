@@ -15,7 +15,9 @@ from typing import Sequence
 import jax
 import jax.numpy as jnp
 
-from ucgr.config import PAPER_STEPS_PER_UPDATE, Config, paper_updates_per_round, ratio_text, validate
+from ucgr.config.checks import validate
+from ucgr.config.defaults import PAPER_STEPS_PER_UPDATE, paper_updates_per_round, ratio_text
+from ucgr.config.settings import Config
 from ucgr.crl import buffer as replay
 from ucgr.training.trainer import make_train
 
@@ -50,7 +52,28 @@ class _Case:
         out = {"per_sec": self.steps / med, "median_s": med, "compile_s": self.compile_s, "reps": len(self.times)}
         if hasattr(self, "flops"):
             out["flops_each"] = self.flops
+        if hasattr(self, "shape"):
+            out["batch_width_hidden"] = list(self.shape)
         return out
+
+
+def _matmul_case(method: str, batch: int, width: int, hidden: int, n: int) -> _Case:
+    """The CPU's f32 matmul rate at the update's widest shapes: ``n`` times a (batch, width) input
+    through a (width, hidden) layer and back (what the encoders' first layer does, forward and
+    backward), one compiled scan. Timed in turn with the other cases, so its rate and the update's
+    are measured under the same load; its "steps" are FLOPs, so ``per_sec`` is FLOP/s."""
+    def fn(s):
+        x, w = s
+
+        def body(x, _):
+            return x + 1e-6 * ((x @ w) @ w.T), None
+        return jax.lax.scan(body, x, None, length=n)[0], w
+
+    k1, k2 = jax.random.split(jax.random.PRNGKey(1))
+    state = (jax.random.normal(k1, (batch, width)), jax.random.normal(k2, (width, hidden)) / width ** 0.5)
+    case = _Case(f"{method}/matmul", jax.jit(fn), state, n * 4 * batch * width * hidden)
+    case.shape = (batch, width, hidden)
+    return case
 
 
 def _cases(cfg: Config, rounds: int, seeds: Sequence[int], parts: bool):
@@ -93,6 +116,8 @@ def _cases(cfg: Config, rounds: int, seeds: Sequence[int], parts: bool):
         cost = one.lower(carry.learner, carry.buffer, carry.key).compile().cost_analysis()
         cost = cost[0] if isinstance(cost, (list, tuple)) else cost
         cases[-2].flops = float((cost or {}).get("flops", float("nan")))
+        cases.append(_matmul_case(cfg.method, cfg.batch_size, tr.learner._obs_in(jnp.zeros((1, tr.task.obs_dim))).shape[-1],
+                                  cfg.hidden, rounds * cfg.updates_per_round))
     for n in seeds:
         c = carry if n == 1 else jax.block_until_ready(
             jax.jit(tr.init_seeds)(jax.vmap(jax.random.PRNGKey)(jnp.arange(n, dtype=jnp.uint32))))
@@ -149,6 +174,11 @@ def bench(cfg: Config, methods: Sequence[str] | None = None, seeds: Sequence[int
             u = r["updates"]
             log.info(f"{m:5s} updates alone  {u['per_sec']:>12,.1f} updates/s (batch {cfg.batch_size}; "
                      f"{u['flops_each'] / 1e6:.0f} MFLOP each, {u['flops_each'] * u['per_sec'] / 1e9:.1f} GFLOP/s)")
+            mm = r["matmul"]
+            r["update_share_of_matmul_rate"] = u["flops_each"] * u["per_sec"] / mm["per_sec"]
+            log.info(f"{m:5s} plain matmul   {mm['per_sec'] / 1e9:>12,.1f} GFLOP/s at the update's widest shapes "
+                     f"({' x '.join(map(str, mm['batch_width_hidden']))}): the update runs at "
+                     f"{100 * r['update_share_of_matmul_rate']:.0f}% of it")
             # Where a training round's time goes, from the parts' rates.
             t = r[f"train/seeds={seeds[0]}"]["per_sec"] / seeds[0]
             steps_per_round = r["env_steps_per_update"] * r["updates_per_round"]

@@ -29,7 +29,9 @@ from typing import Callable, Sequence
 import jax
 import numpy as np
 
-from ucgr.config import Config, ratio_text, validated
+from ucgr.config.checks import validated
+from ucgr.config.defaults import ratio_text
+from ucgr.config.settings import Config
 from ucgr.errors import ConfigError, Interrupted, NonFiniteError, StopRequested
 from ucgr.runs import checkpoint as ckpt
 from ucgr.runs import loggers
@@ -221,6 +223,7 @@ def _run(cfg, seeds, progress, run_dir, resume, stop, progress_fn) -> RunResult:
     bar = Progress(progress)
     with folder:   # a stop or a fault leaves through the folder, which says what it kept
         begun = folder.start(cfg, seeds, trainer.cfg, like, need_one)
+        live = loggers.make(cfg.log, folder.path, seeds)   # live views beside the metrics files
         result = RunResult(run_dir=folder.path, rows=begun.rows)
         e0, q0 = begun.evaluation, begun.chunk
         done_rounds = cfg.prefill_rounds + e0 * trainer.rounds_per_eval + bounds[q0]
@@ -244,7 +247,6 @@ def _run(cfg, seeds, progress, run_dir, resume, stop, progress_fn) -> RunResult:
             if resume:
                 log.info(f"resumed from {begun.checkpoint.name}: evaluation {e0}, chunk {q0}")
             clock = Clock(t_start)
-            live = loggers.make(cfg.log, folder.path, seeds)
             for e in range(e0, cfg.num_evals):
                 carry = interval(pieces, carry, e, e * trainer.rounds_per_eval, bounds, q0 if e == e0 else 0,
                                  cfg.steps_per_round * len(seeds), clock, bar, stop)

@@ -23,9 +23,12 @@ import jax.numpy as jnp
 import numpy as np
 
 from ucgr import envs
+from ucgr.envs.registry import is_discrete
 from ucgr.training import diagnostics
 from ucgr.training import evaluate as evaluation
-from ucgr.config import Config, resolved, validated
+from ucgr.config.checks import validated
+from ucgr.config.defaults import resolved
+from ucgr.config.settings import Config
 from ucgr.crl import buffer as replay
 from ucgr.crl.learner import Learner
 from ucgr import goals as goals_lib
@@ -35,9 +38,9 @@ class Trainer:
     """Everything compiled for one configuration. Build with ``make_train(cfg)``."""
 
     def __init__(self, cfg: Config, constrain_batch=None):
-        cfg = validated(cfg)
+        # the action space's defaults filled in from the registry's spec, before the task is built
+        self.cfg = cfg = resolved(validated(cfg), is_discrete(cfg.env))
         self.task = task = envs.from_config(cfg)
-        self.cfg = cfg = resolved(cfg, task.discrete)   # the action space's defaults filled in
         self.learner = Learner(cfg, task)
         self.strategy = goals_lib.make(cfg, task, self.learner)
         # crl on a distribution of layouts commands each env its own episode's evaluation goal
@@ -204,17 +207,17 @@ class Trainer:
         # their time limits (and take new goals) spread over the episode instead of all at once
         t0 = (jax.random.randint(jax.random.fold_in(k_env, 1), (E,), 0, task.episode_length) if cfg.stagger
               else jnp.zeros(E, jnp.int32))
+        episode, cmd, stats = self._episode(env), self._empty_cmd(), self._zero_stats()
+        buffer = replay.init(self.cap, cfg.num_envs, task.obs_dim, task.goal_dim, task.action_dim, task.discrete,
+                             task.obs_levels, task.goal_levels)
         return Carry(
             learner=self.learner.init(k_learn), env=env,
             t=t0, ep_id=jnp.zeros(E, jnp.int32),
             goal=start_goals, reached=jnp.zeros(E, bool), at_goal=jnp.zeros(E, jnp.int32),
             commands=jnp.zeros(2, jnp.float32),
             first_found=jnp.full(self.found_goals.shape[0], -1, jnp.int32),
-            buffer=replay.init(self.cap, cfg.num_envs, task.obs_dim, task.goal_dim, task.action_dim, task.discrete,
-                               task.obs_levels, task.goal_levels),
-            strat=strat, key=k_run, env_steps=jnp.zeros((), jnp.int32),
-            visited=jnp.zeros(self.num_cells, bool), cmd=self._empty_cmd(), stats=self._zero_stats(),
-            episode=self._episode(env))
+            buffer=buffer, strat=strat, key=k_run, env_steps=jnp.zeros((), jnp.int32),
+            visited=jnp.zeros(self.num_cells, bool), cmd=cmd, stats=stats, episode=episode)
 
     def prefill(self, c: Carry) -> Carry:
         """The random-policy prefill (Algorithm 1, line 2): ``prefill_rounds`` rounds without

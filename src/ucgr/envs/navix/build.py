@@ -110,13 +110,32 @@ def _world_of(ts, sym, ball_name, goal_name) -> _World:
         dir=int(np.asarray(player.direction).reshape(-1)[0]))
 
 
+def grid_layout(name: str, wall, start: tuple):
+    """The Layout of one draw: '#' its walls (``wall`` (H, W) bool), 'R' the start, 'G' the cells
+    reachable from it (doors open), '.' the others."""
+    from ucgr.envs.layouts import Layout
+
+    H, W = wall.shape
+    seen = np.zeros((H, W), bool)
+    seen[start] = True
+    queue = [start]
+    while queue:
+        r, c = queue.pop()
+        for dr, dc in DIRS:
+            n = (r + dr, c + dc)
+            if 0 <= n[0] < H and 0 <= n[1] < W and not wall[n] and not seen[n]:
+                seen[n] = True
+                queue.append(n)
+    rows = ["".join("#" if wall[r, c] else "R" if (r, c) == start else "G" if seen[r, c] else "." for c in range(W))
+            for r in range(H)]
+    return Layout(name=name, grid=tuple(rows))
+
+
 @lru_cache(maxsize=None)
 def _build(name: str, layout_seed: int) -> _Built:
     nx = _import_navix()
     from navix.entities import Ball, Goal
     from navix.rendering.cache import RenderingCache
-
-    from ucgr.envs.layouts import Layout
 
     env = nx.make(navix_id(name), observation_fn=nx.observations.none)
     tiny_cache = RenderingCache(patches=jnp.zeros((1, 1, 1, 3), jnp.uint8))  # we never render RGB
@@ -146,22 +165,7 @@ def _build(name: str, layout_seed: int) -> _Built:
     world = _world_of(init_ts, sym, ball_name, goal_name)
     wall, door_cells = world.wall, tuple(sorted(world.doors))
 
-    # layout: '#' walls, 'R' start, 'G' reachable, '.' unreachable
-    seen = np.zeros((H, W), bool)
-    seen[start] = True
-    queue = [start]
-    while queue:
-        r, c = queue.pop()
-        for dr, dc in DIRS:
-            n = (r + dr, c + dc)
-            if 0 <= n[0] < H and 0 <= n[1] < W and not wall[n] and not seen[n]:
-                seen[n] = True
-                queue.append(n)
-    rows = []
-    for r in range(H):
-        rows.append("".join("#" if wall[r, c] else "R" if (r, c) == start else
-                            "G" if seen[r, c] else "." for c in range(W)))
-    layout = Layout(name=f"{name}-seed{layout_seed}", grid=tuple(rows))
+    layout = grid_layout(f"{name}-seed{layout_seed}", wall, start)
 
     family = navix_family(name)
     plan = _plan(world, family)

@@ -3,7 +3,7 @@
 ``make_reset`` calls Navix's own reset with the episode's key and applies the same fixes as the
 fixed draw (``dynamics._fix_initial``); ``solved_view`` turns a start observation into that of a
 state that solves its draw, from which the episode's evaluation goal is read; ``reachable`` says
-whether a goal can be achieved in a state's layout. All are jittable functions of the observation
+whether a goal can be achieved in a state's layout. All but ``layout_of`` (pictures) are jittable functions of the observation
 or state, so the training loop computes them inside its one compiled program. ``solve_draws`` is
 the host-side check that the scripted planner solves draws in the real dynamics (tests).
 See docs/navix.md, "Layouts".
@@ -15,7 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ucgr.envs.navix.build import REPLAY_CHUNK, _build, _compile_once, _world_of
+from ucgr.envs.navix.build import REPLAY_CHUNK, _build, _compile_once, _world_of, grid_layout
 from ucgr.envs.navix.dynamics import NavixState, _cast_like, _observe
 from ucgr.envs.navix.planner import _plan
 from ucgr.envs.navix.registry import (CHANNEL_MAX, DONE, TAG_BALL, TAG_DOOR, TAG_FLOOR, TAG_GOAL, TAG_KEY,
@@ -91,6 +91,16 @@ def reachable(b, substate_of):
         i = jnp.clip(cell[..., 0], 0, H - 1) * W + jnp.clip(cell[..., 1], 0, W - 1)
         wall = _codes(state.obs, H, W)[i, 0] == TAG_WALL
         return (sub[..., 4] > 0.5) | ~wall
+
+    return fn
+
+
+def layout_of(b):
+    """start obs (H*W*3,), numpy -> the Layout of its draw (host side: pictures of episodes)."""
+    def fn(obs):
+        tag = np.round(np.asarray(obs, np.float32).reshape(b.H, b.W, 3)[..., 0] * CHANNEL_MAX[0]).astype(np.int32)
+        start = tuple(int(v) for v in np.argwhere(tag == TAG_PLAYER)[0])
+        return grid_layout("draw", tag == TAG_WALL, start)
 
     return fn
 

@@ -189,5 +189,6 @@ def make_navix(name: str, goal: str = "substate", *, layout_seed: int = 0,
             f"same set; scripted solution {len(b.plan)} actions") + "; episodes end at the time limit only"),
         episode_goal=episode_goal,
         reachable=draws.reachable(b, (lambda g: g) if goal == "substate" else decode) if drawn else None,
+        layout_of=draws.layout_of(b) if drawn else None,
     )
 

@@ -18,7 +18,7 @@ import time
 import traceback
 from pathlib import Path
 
-from ucgr.config import from_dict
+from ucgr.config.checks import from_dict
 from ucgr.errors import DiskFull, Interrupted
 from ucgr.runs.files import read_done
 from ucgr.training.cache import enable_compilation_cache
