@@ -3,7 +3,8 @@
 The CI check: of three `ucgr` seeds on navix-empty (8x8) at least two end at success >= 0.9
 within 60k steps. The slow checks: the same for `crl`, the `achieved` control on navix-empty,
 `crl` on pointmaze-u reaching half its easy goals in 1M steps and 0.8 in 4M, ten ucgr seeds on
-navix-empty, and `crl` moving the ant toward AntMaze-U's easy goals in 2M steps. Each trains through `ucgr train` in a process of its own, compiled as a user's run is.
+navix-empty, `crl` on DoorKey-5x5's drawn layouts (two of three seeds at 0.9 within 600k steps), and
+`crl` moving the ant toward AntMaze-U's easy goals in 2M steps. Each trains through `ucgr train` in a process of its own, compiled as a user's run is.
 """
 
 import json
@@ -67,6 +68,19 @@ def test_achieved_control_learns_navix_empty(tmp_path, user_environ):
     rows = train(tmp_path, user_environ, seeds=3, env="navix-empty", method="achieved", steps=80_000, num_evals=2,
                  eval_episodes=16)
     last = {r["seed"]: r["easy/success"] for r in rows if r["eval"] == 2}
+    assert len(last) == 3 and sum(v >= 0.9 for v in last.values()) >= 2, last
+
+
+# Slow (about 40 min on 2 shared cores): the one random-layout check (benchmarks/data/learning-checks.md).
+@pytest.mark.slow
+def test_crl_learns_doorkey_5x5_on_layouts_it_never_saw(tmp_path, user_environ):
+    """`crl` on navix-doorkey-5x5 with a new layout every episode (the default), three seeds vmapped at
+    the defaults, 600k steps per seed: at least two end at success >= 0.9 on evaluation layouts drawn
+    from keys no training episode used. Measured: 1.00 for all three from 502k steps on; at 407k two
+    of three (1.00, 1.00, 0.73); at 311k none (0.80, 0.64, 0.61)."""
+    rows = train(tmp_path, user_environ, seeds=3, env="navix-doorkey-5x5", method="crl", steps=600_000,
+                 num_evals=6, eval_episodes=64)
+    last = {r["seed"]: r["easy/success"] for r in rows if r["eval"] == 6}
     assert len(last) == 3 and sum(v >= 0.9 for v in last.values()) >= 2, last
 
 
