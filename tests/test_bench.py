@@ -28,7 +28,7 @@ def test_bench_writes_figures(tmp_path):
     round_s = 16 * 8 / r["train/seeds=1"]["per_sec"]
     assert r["round_shares"]["updates"] == pytest.approx(2 / r["updates"]["per_sec"] / round_s)
     assert r["round_shares"]["acting"] == pytest.approx(16 * 8 / r["acting"]["per_sec"] / round_s)
-    # the plain matmul at the update's widest shapes (batch 32, the network's input width, hidden 32):
+    # the plain matmul at the update's first layer's shapes (batch 32, the network's input width, hidden 32):
     # 2 rounds x 2 updates of it per call, its rate in FLOP/s, and the update's rate as a share of it
     mm = r["matmul"]
     b, w, h = mm["batch_width_hidden"]

@@ -58,7 +58,7 @@ class _Case:
 
 
 def _matmul_case(method: str, batch: int, width: int, hidden: int, n: int) -> _Case:
-    """The CPU's f32 matmul rate at the update's widest shapes: ``n`` times a (batch, width) input
+    """The CPU's f32 matmul rate at the shapes of the update's first layer: ``n`` times a (batch, width) input
     through a (width, hidden) layer and back (what the encoders' first layer does, forward and
     backward), one compiled scan. Timed in turn with the other cases, so its rate and the update's
     are measured under the same load; its "steps" are FLOPs, so ``per_sec`` is FLOP/s."""
@@ -176,7 +176,7 @@ def bench(cfg: Config, methods: Sequence[str] | None = None, seeds: Sequence[int
                      f"{u['flops_each'] / 1e6:.0f} MFLOP each, {u['flops_each'] * u['per_sec'] / 1e9:.1f} GFLOP/s)")
             mm = r["matmul"]
             r["update_share_of_matmul_rate"] = u["flops_each"] * u["per_sec"] / mm["per_sec"]
-            log.info(f"{m:5s} plain matmul   {mm['per_sec'] / 1e9:>12,.1f} GFLOP/s at the update's widest shapes "
+            log.info(f"{m:5s} plain matmul   {mm['per_sec'] / 1e9:>12,.1f} GFLOP/s at the first layer's shapes "
                      f"({' x '.join(map(str, mm['batch_width_hidden']))}): the update runs at "
                      f"{100 * r['update_share_of_matmul_rate']:.0f}% of it")
             # Where a training round's time goes, from the parts' rates.
