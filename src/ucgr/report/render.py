@@ -19,7 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ucgr.errors import ConfigError
-from ucgr.training.evaluate import layout_keys
+from ucgr.training.evaluate import start_episodes
 
 
 class _Frame(NamedTuple):
@@ -46,11 +46,7 @@ def rollout(trainer, actor, goals, key, steps: int):
 
     @jax.jit
     def run(actor, goals, key):
-        keys = jax.random.split(key, goals.shape[0])
-        # a task that draws its layouts: evaluation layouts, each episode commanded its own goal
-        env = jax.vmap(task.reset)(layout_keys(keys, evaluation=True) if task.drawn else keys)
-        if task.drawn:
-            goals = jax.vmap(task.episode_goal)(env)
+        env, goals = start_episodes(task, goals, key)   # as evaluation starts them
 
         def step(env, _):
             act = trainer.learner.act(actor, env.obs, goals, None, deterministic=True)

@@ -36,6 +36,17 @@ def layout_keys(keys, evaluation: bool):
     return jax.random.wrap_key_data(data) if typed else data
 
 
+def start_episodes(task, goals, key):
+    """Fresh evaluation episodes, one per row of ``goals`` (N, D), reset from ``key``: (env states,
+    goals). Where the task draws its layouts, on layouts of evaluation keys (``layout_keys``), each
+    commanded its own evaluation goal (``task.episode_goal``)."""
+    keys = jax.random.split(key, goals.shape[0])
+    if not task.drawn:
+        return jax.vmap(task.reset)(keys), goals
+    env = jax.vmap(task.reset)(layout_keys(keys, evaluation=True))
+    return env, jax.vmap(task.episode_goal)(env)
+
+
 def rollout(task, policy, goals, key):
     """Run one full episode (task.episode_length steps) per goal; policy(obs, goals, key) -> actions.
 
@@ -46,10 +57,7 @@ def rollout(task, policy, goals, key):
     Episodes never end early: goal maintenance counts the whole episode.
     """
     k_reset, k_act = jax.random.split(key)
-    keys = jax.random.split(k_reset, goals.shape[0])
-    env = jax.vmap(task.reset)(layout_keys(keys, evaluation=True) if task.drawn else keys)
-    if task.drawn:
-        goals = jax.vmap(task.episode_goal)(env)
+    env, goals = start_episodes(task, goals, k_reset)
 
     def step(env, k):
         env, _ = jax.vmap(task.step)(env, policy(env.obs, goals, k))

@@ -3,8 +3,9 @@
 ``make_reset`` calls Navix's own reset with the episode's key and applies the same fixes as the
 fixed draw (``dynamics._fix_initial``); ``solved_view`` turns a start observation into that of a
 state that solves its draw, from which the episode's evaluation goal is read; ``reachable`` says
-whether a goal can be achieved in a state's layout. All but ``layout_of`` (pictures) are jittable functions of the observation
-or state, so the training loop computes them inside its one compiled program. ``solve_draws`` is
+whether a goal can be achieved in a state's layout. All but ``layout_of`` (pictures, host side) are
+jittable functions of the observation or state, so the training loop computes them inside its one
+compiled program. ``solve_draws`` is
 the host-side check that the scripted planner solves draws in the real dynamics (tests).
 See docs/navix.md, "Layouts".
 """
