@@ -157,6 +157,35 @@ def test_the_readme_summary_shows_only_runs_at_todays_defaults(tmp_path):
     assert row[2].strip() == "—" and "(3)" in row[3]
 
 
+def test_the_summary_by_a_setting_gives_a_row_per_value_and_refuses_other_changes(tmp_path):
+    """``--summary --by SETTING``: runs off the defaults in that one setting get their own row (with
+    the ucgr > crl column); a run off the defaults in any other setting is left out; a name that is
+    not a setting is one line and exit 2."""
+    import json
+    import shutil
+
+    from click.testing import CliRunner
+
+    from ucgr.cli import cli
+    from ucgr.report import verdicts
+
+    src = ROOT / "docs" / "figures" / "pointmaze-hardest-substate"
+    for name in ("ucgr", "mega"):
+        shutil.copytree(src / f"pointmaze-hardest__substate__{name}", tmp_path / name)
+    cfg_file = tmp_path / "mega" / "config.json"
+    cfg = json.loads(cfg_file.read_text())
+    cfg_file.write_text(json.dumps({**cfg, "gamma": 0.5}))
+    lines = verdicts.summary_table([tmp_path], by="gamma").splitlines()
+    assert lines[0].split("|")[2].strip() == "gamma" and lines[0].split("|")[-2].strip() == "ucgr > crl"
+    values = {ln.split("|")[2].strip(): ln for ln in lines[2:]}
+    assert set(values) == {"0.5", "0.99"} and len(lines) == 2 + 2 * 2   # two goal sets (easy, hard) per value
+    assert "(3)" in values["0.5"].split("|")[4] and values["0.5"].split("|")[3].strip() == "—"
+    cfg_file.write_text(json.dumps({**cfg, "gamma": 0.5, "batch_size": 64}))
+    assert "0.5" not in {ln.split("|")[2].strip() for ln in verdicts.summary_table([tmp_path], by="gamma").splitlines()[2:]}
+    out = CliRunner().invoke(cli, ["table", "summary", "--by", "nope", str(tmp_path)])
+    assert out.exit_code == 2 and "'nope' is not a setting" in out.output
+
+
 def test_the_claims_table_keeps_budgets_apart_and_joins_near_equal_ones(tmp_path):
     """``--final`` rows: one task at 1M and at 5M is two rows; runs of one 5M budget that stopped at
     4.94M and 4.98M (10 or 20 evaluations) are one row, its span shown."""

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import click
 
+from ucgr.config.settings import SETTINGS
 from ucgr.report import tables, verdicts
 
 
@@ -41,7 +42,18 @@ _table_mode("runs", tables.table, "DIR...", "A row per run folder (DIR: a run, o
             "seeds at 0.5, steps to it, the frontier diagnostics; the settings that differ between rows.")
 _table_mode("final", tables.final_csv_table, "CSV...", "A row per task and goal space of `ucgr plot`'s final.csv "
             "files: each method's final success on the easy / hard set.")
-_table_mode("summary", verdicts.summary_table, "DIR...", "The README's table: IQM and interval per method.")
+
+
+@table.command("summary")
+@click.option("--by", default=None, metavar="SETTING",
+              help="A row per value of this setting (runs may differ from the defaults in it alone), "
+                   "with a ucgr > crl column: e.g. navix_goal_input.")
+@click.argument("paths", nargs=-1, required=True, metavar="DIR...", type=click.Path(exists=True))
+def table_summary(by, paths):
+    """The README's table: IQM and interval per method."""
+    if by is not None and by not in SETTINGS:
+        raise click.BadParameter(f"{by!r} is not a setting (ucgr train --help lists them)", param_hint="--by")
+    click.echo(verdicts.summary_table([Path(p) for p in paths], by=by))
 _table_mode("claims", verdicts.claims_table, "DIR...", "The paper's claims and their verdicts, with intervals.")
 _table_mode("corr", verdicts.correlation_table, "DIR...", "What the curricula's scores track.")
 

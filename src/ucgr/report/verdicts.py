@@ -82,13 +82,23 @@ def off_defaults(cell: Path) -> dict:
             if k not in skip and not any(k.startswith(o) for o in own) and v != today[k]}
 
 
-def finals(folders, defaults_only: bool = True) -> dict:
+def finals(folders, by: str | None = None) -> dict:
     """{(task, goal, evaluation set, method): {"values", "steps", "seeds"}}: each seed's final success
-    from the run folders (pooled over disjoint seeds), at today's defaults unless told otherwise.
+    from the run folders (pooled over disjoint seeds), at today's defaults. With ``by`` (a setting),
+    runs may differ from the defaults in that one setting: {its value: such a dict}.
     crl is its cell trained on the set it is compared on."""
     runs = cells.find_runs(folders)
-    if defaults_only:
-        runs = [r for r in runs if not off_defaults(r.path)]
+    if by is None:
+        return _finals([r for r in runs if not off_defaults(r.path)])
+    groups = {}
+    for r in runs:
+        if set(off_defaults(r.path)) <= {by}:
+            groups.setdefault(saved_run.effective_settings(rundir.read_config(r.path))[by], []).append(r)
+    return {value: _finals(group) for value, group in groups.items()}
+
+
+def _finals(runs) -> dict:
+    """``finals`` of runs already chosen: one cell per panel and method, or an error."""
     by_panel = {}
     for r in runs:
         by_panel.setdefault(panel_task(saved_run.effective_settings(rundir.read_config(r.path))), []).append(r)
@@ -169,15 +179,19 @@ def claims_table(folders, claims=None) -> str:
 METHOD_COLUMNS = ("ucgr", "mega", "achieved", "crl")
 
 
-def summary_table(folders) -> str:
+def summary_table(folders, by: str | None = None) -> str:
     """Final success per task (IQM and its 95% interval over seeds) of each method at today's
     defaults, "—" for the interval of a cell under ``stats.MIN_SEEDS`` seeds; bold only where a method
-    beats every other of its row (each comparison "reproduced" by ``stats.verdict``'s rule)."""
-    data = finals(folders)
-    rows = list(dict.fromkeys((t, g, es) for (t, g, es, _) in data))
-    md = ["| task, set (steps per seed) | " + " | ".join(METHOD_COLUMNS) + " |", "|---|" + "---|" * len(METHOD_COLUMNS)]
-    for task, goal, es in rows:
-        here = {m: data[(task, goal, es, m)] for m in METHOD_COLUMNS if (task, goal, es, m) in data}
+    beats every other of its row (each comparison "reproduced" by ``stats.verdict``'s rule). With
+    ``by`` (a setting), a row per task and value of that setting, and a column judging Fig. 4's
+    comparison there, ``ucgr`` against ``crl``."""
+    groups = {None: finals(folders)} if by is None else finals(folders, by)
+    panels = dict.fromkeys((t, g, es) for data in groups.values() for (t, g, es, _) in data)
+    rows = [(*p, v) for p in panels for v in sorted(groups, key=str) if any(k[:3] == p for k in groups[v])]
+    head = ["task, set (steps per seed)", *((by,) if by else ()), *METHOD_COLUMNS, *(("ucgr > crl",) if by else ())]
+    md = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for task, goal, es, value in rows:
+        here = {m: groups[value][(task, goal, es, m)] for m in METHOD_COLUMNS if (task, goal, es, m) in groups[value]}
         row = []
         for m in METHOD_COLUMNS:
             if m not in here:
@@ -189,10 +203,21 @@ def summary_table(folders) -> str:
             best = others and all(stats.comparison(v, here[o]["values"])["verdict"] == "reproduced" for o in others)
             iqm = f"{stats.iqm(v):.2f}"
             row.append(f"{'**' + iqm + '**' if best else iqm} {stats.interval(lo, hi, len(v))} ({len(v)})")
+        if by:
+            row.append(_judged(here, "ucgr", "crl"))
         steps = {here[m]["steps"] for m in here}
         label = f"{task}" + (f", {goal}, {es}" if es != NAVIX_SET else "")
-        md.append(f"| {label} ({'/'.join(_steps(s) for s in sorted(steps))}) | " + " | ".join(row) + " |")
+        lead = [f"{label} ({'/'.join(_steps(s) for s in sorted(steps))})", *((str(value),) if by else ())]
+        md.append("| " + " | ".join(lead + row) + " |")
     return "\n".join(md)
+
+
+def _judged(here: dict, x: str, y: str) -> str:
+    """P(X > Y) with its interval and verdict, or "—" where a cell is missing."""
+    if x not in here or y not in here:
+        return "—"
+    c = stats.comparison(here[x]["values"], here[y]["values"])
+    return f"{c['poi']:.2f} {stats.interval(c['poi_lo'], c['poi_hi'], *c['n'])} ({c['verdict']})"
 
 
 def correlation_table(folders) -> str:
