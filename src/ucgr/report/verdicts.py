@@ -213,11 +213,12 @@ def summary_table(folders, by: str | None = None) -> str:
 
 
 def _judged(here: dict, x: str, y: str) -> str:
-    """P(X > Y) with its interval and verdict, or "—" where a cell is missing."""
+    """P(X > Y) with its interval, the two one-sided p-values and the verdict, or "—" where a cell is
+    missing."""
     if x not in here or y not in here:
         return "—"
     c = stats.comparison(here[x]["values"], here[y]["values"])
-    return f"{c['poi']:.2f} {stats.interval(c['poi_lo'], c['poi_hi'], *c['n'])} ({c['verdict']})"
+    return f"{c['poi']:.2f} {stats.interval(c['poi_lo'], c['poi_hi'], *c['n'])}, p {stats.p_text(c)}: {c['verdict']}"
 
 
 def correlation_table(folders) -> str:
