@@ -182,6 +182,8 @@ def test_the_summary_by_a_setting_gives_a_row_per_value_and_refuses_other_change
     assert "(3)" in values["0.5"].split("|")[4] and values["0.5"].split("|")[3].strip() == "—"
     cfg_file.write_text(json.dumps({**cfg, "gamma": 0.5, "batch_size": 64}))
     assert "0.5" not in {ln.split("|")[2].strip() for ln in verdicts.summary_table([tmp_path], by="gamma").splitlines()[2:]}
+    marker = _frontier_table()._make(["--summary", "--by", "gamma", str(tmp_path)])   # as a page's marker reads
+    assert marker.splitlines()[0] == lines[0]
     out = CliRunner().invoke(cli, ["table", "summary", "--by", "nope", str(tmp_path)])
     assert out.exit_code == 2 and "'nope' is not a setting" in out.output
 

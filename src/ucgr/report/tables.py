@@ -145,6 +145,8 @@ def _make(args, root=Path(".")):
         return final_csv_table([root / a for a in args[1:]])
     if args and args[0] == "--file":   # a committed benchmark's table, as its script wrote it
         return (root / args[1]).read_text().rstrip("\n")
+    if args[:1] == ["--summary"] and args[1:2] == ["--by"]:   # a row per value of one setting
+        return verdicts.summary_table([root / a for a in args[3:]], by=args[2])
     if args and args[0] in ("--summary", "--claims", "--corr"):
         make = {"--summary": verdicts.summary_table, "--claims": verdicts.claims_table,
                 "--corr": verdicts.correlation_table}[args[0]]
