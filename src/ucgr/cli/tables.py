@@ -54,6 +54,8 @@ def table_summary(by, paths):
     if by is not None and by not in SETTINGS:
         raise click.BadParameter(f"{by!r} is not a setting (ucgr train --help lists them)", param_hint="--by")
     click.echo(verdicts.summary_table([Path(p) for p in paths], by=by))
+
+
 _table_mode("claims", verdicts.claims_table, "DIR...", "The paper's claims and their verdicts, with intervals.")
 _table_mode("corr", verdicts.correlation_table, "DIR...", "What the curricula's scores track.")
 

@@ -164,7 +164,7 @@ def claims_table(folders, claims=None) -> str:
                 row = ["—", "—", "not measured", "—"]
             else:
                 row = [_steps(j["steps"]), f"{j['seeds'][0]}, {j['seeds'][1]}",
-                       f"{j['poi']:.2f} {stats.interval(j['poi_lo'], j['poi_hi'], *j['n'])} ({j['verdict']})",
+                       f"{_poi_text(j)} ({j['verdict']})",
                        stats.p_text(j)]
             es = "one" if j["eval_set"] == NAVIX_SET else j["eval_set"]
             md.append(f"| {head} | {task}: {j['x']} > {j['y']} | {es} | " + " | ".join(row) + " | "
@@ -218,7 +218,12 @@ def _judged(here: dict, x: str, y: str) -> str:
     if x not in here or y not in here:
         return "—"
     c = stats.comparison(here[x]["values"], here[y]["values"])
-    return f"{c['poi']:.2f} {stats.interval(c['poi_lo'], c['poi_hi'], *c['n'])}, p {stats.p_text(c)}: {c['verdict']}"
+    return f"{_poi_text(c)}, p {stats.p_text(c)}: {c['verdict']}"
+
+
+def _poi_text(c: dict) -> str:
+    """A comparison's P(X > Y) and its interval ("—" under ``stats.MIN_SEEDS`` seeds a cell)."""
+    return f"{c['poi']:.2f} {stats.interval(c['poi_lo'], c['poi_hi'], *c['n'])}"
 
 
 def correlation_table(folders) -> str:
