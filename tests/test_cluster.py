@@ -134,6 +134,48 @@ def test_submitit_local_runs_the_grid_and_a_preempted_job_requeues_and_resumes(l
     _same_folder(out, ref)
 
 
+def test_slurms_warning_stops_a_run_at_a_safe_point_and_requeues_after_it(monkeypatch):
+    """SLURM's warning (USR2) during a run asks the run to stop (the driver's SIGTERM handler), and
+    submitit's requeue runs once the run has left with Interrupted, not inside the signal handler,
+    where its SystemExit can be swallowed by a callback; with no run on, submitit's handler runs at
+    once, as without ucgr."""
+    from ucgr.errors import Interrupted
+    from ucgr.sweep.launch import slurm
+
+    calls = []
+    submitit_handler = lambda signum, frame: calls.append(("requeue", frame is None))   # noqa: E731
+    bypass = lambda signum, frame: calls.append(("bypass",))                            # noqa: E731
+
+    def a_run(*args):   # a run under the driver's StopOnSignal, warned by SLURM mid-way
+        old = signal.signal(signal.SIGTERM, lambda signum, frame: calls.append(("stop", signum)))
+        try:
+            signal.raise_signal(signal.SIGUSR2)
+            assert calls == [("stop", signal.SIGTERM)]   # the run is asked to stop, nothing requeued yet
+            raise Interrupted("stopped at a safe point")
+        finally:
+            signal.signal(signal.SIGTERM, old)
+
+    old_usr2 = signal.signal(signal.SIGUSR2, submitit_handler)
+    old_term = signal.signal(signal.SIGTERM, bypass)
+    try:
+        monkeypatch.setattr(slurm, "run_cell_here", a_run)
+        with pytest.raises(Interrupted):
+            slurm.CellJob()({}, "unused", True)
+        assert calls == [("stop", signal.SIGTERM), ("requeue", True)]
+        assert signal.getsignal(signal.SIGUSR2) is submitit_handler   # given back after the call
+
+        calls.clear()
+        def before_the_run(*args):
+            signal.raise_signal(signal.SIGUSR2)
+            return {"state": "done"}
+        monkeypatch.setattr(slurm, "run_cell_here", before_the_run)
+        assert slurm.CellJob()({}, "unused", True) == {"state": "done"}
+        assert calls == [("requeue", False)]   # submitit's own handler, with the signal's frame
+    finally:
+        signal.signal(signal.SIGUSR2, old_usr2)
+        signal.signal(signal.SIGTERM, old_term)
+
+
 @pytest.mark.parametrize("argv,needle", [
     (["--launcher", "kubernetes"], "unknown launcher 'kubernetes'"),
     (["--launcher", "ray", "--address", "127.0.0.1:9"], "no Ray cluster answers"),

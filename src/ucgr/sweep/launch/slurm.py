@@ -2,16 +2,19 @@
 local executor, the same jobs as subprocesses of this machine, for tests and trials without SLURM).
 A job that is preempted or reaches ``--slurm-time`` gets SLURM's warning signal; submitit then
 calls the job's ``checkpoint`` and requeues it, and the requeued job resumes its cell from the
-cell's last checkpoint (``run_cell_here``, the path of ``ucgr train --resume``)."""
+cell's last checkpoint (``run_cell_here``, the path of ``ucgr train --resume``). The warning only
+asks the run to stop at its next chunk (``CellJob``); submitit's requeue comes after, from there."""
 
 from __future__ import annotations
 
 import logging
+import os
 import shutil
+import signal
 import time
 from pathlib import Path
 
-from ucgr.errors import ConfigError
+from ucgr.errors import ConfigError, Interrupted
 from ucgr.sweep.launch.cell import run_cell_here
 from ucgr.sweep.launch.progress import Board, wait_for
 
@@ -26,11 +29,42 @@ def _import_submitit():
     return submitit
 
 
+def warning_signal() -> int:
+    """The signal submitit takes for SLURM's warning (``SUBMITIT_PREEMPT_SIGNAL``, default USR2)."""
+    name = os.environ.get("SUBMITIT_PREEMPT_SIGNAL", "USR2").upper()
+    return getattr(signal, name if name.startswith("SIG") else "SIG" + name)
+
+
 class CellJob:
     """A cell as a submitit job; checkpointable: requeued as the same call, which resumes the cell."""
 
     def __call__(self, cell_dict: dict, run_dir: str, fast: bool) -> dict:
-        return run_cell_here(cell_dict, run_dir, fast)
+        # submitit's handler of the warning requeues by raising SystemExit inside the handler, which
+        # can land in a callback that swallows it (seen in an importlib weakref callback): the job
+        # then runs on and is never requeued. While a run is on, the warning stops it as SIGTERM
+        # does (the driver's flag: a checkpoint at the next chunk, then Interrupted), and submitit's
+        # handler runs after that, from this frame; with no run on, submitit's handler runs at once.
+        sig = warning_signal()
+        requeue, no_run, warned = signal.getsignal(sig), signal.getsignal(signal.SIGTERM), []
+
+        def on_warning(signum, frame):
+            stop = signal.getsignal(signal.SIGTERM)   # the driver's StopOnSignal while a run is on
+            if stop == no_run or not callable(stop):
+                if callable(requeue):
+                    requeue(signum, frame)
+                return
+            warned.append(signum)
+            stop(signal.SIGTERM, frame)
+
+        signal.signal(sig, on_warning)
+        try:
+            return run_cell_here(cell_dict, run_dir, fast)
+        except Interrupted:
+            if warned and callable(requeue):
+                requeue(sig, None)   # checkpoint() below, then requeue: leaves the process
+            raise
+        finally:
+            signal.signal(sig, requeue)
 
     def checkpoint(self, *args, **kwargs):
         # The training state is on disk already (the cell's checkpoints/): the same call resumes it.
