@@ -85,6 +85,21 @@ def test_an_unwritable_output_folder_is_one_line_exit_2_before_compiling(capsys,
     assert code == 2 and len(err.strip().splitlines()) == 1 and needle in err, err
 
 
+@pytest.mark.parametrize("argv", [
+    ["train", "--log", "tensorboard", "--run-dir"],
+    ["sweep", "--env", "pointmaze-u", "--method", "crl", "--set", "log=tensorboard", "--out"],
+], ids=["train", "sweep"])
+def test_a_missing_logger_package_is_one_line_exit_2_and_leaves_no_folder(capsys, monkeypatch, tmp_path, argv):
+    import ucgr.runs.loggers
+    import ucgr.training.trainer
+
+    monkeypatch.setattr(ucgr.runs.loggers, "find_spec", lambda name: None)   # as if tensorboardX were not installed
+    monkeypatch.setattr(ucgr.training.trainer, "make_train", lambda *a, **k: (_ for _ in ()).throw(AssertionError("compiled")))
+    code, err = _run(capsys, argv + [str(tmp_path / "r")])
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "needs tensorboardX" in err, err
+    assert not (tmp_path / "r").exists()
+
+
 BAD_FILES = [
     ("x.toml", "learning_rate = 0.1\n", "unknown setting 'learning_rate'"),
     ("x.toml", "critc_lr = 0.1\n", "did you mean 'critic_lr'"),

@@ -31,6 +31,7 @@ from ucgr.training.cache import fast_compile_vars
 from ucgr.sweep import launch, suites
 from ucgr.sweep.launch.cell import cell_state, environ
 from ucgr.runs import files as rundir
+from ucgr.runs import loggers
 from ucgr.runs import saved as saved_run
 from ucgr.runs.files import DONE  # noqa: F401  (sw.DONE: a finished cell's marker, for callers)
 from ucgr.envs import registry as tasks
@@ -232,6 +233,8 @@ def _run_sweep(cells, out, launcher) -> dict:
     # JAX (the run folder's checkpoints), kept off planning a sweep
     from ucgr.runs.folder import writable_dir
 
+    for kind in sorted({c.cfg.log for c in cells}):   # a missing package: one line, before the folder is made
+        loggers.check(kind)
     out = writable_dir(out, "sweep folder")
     launcher.check(out)   # before anything is written or submitted
     plan = {"cells": [c.to_dict() for c in cells]}

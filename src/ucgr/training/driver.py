@@ -209,8 +209,8 @@ def run(cfg: Config, seeds: Sequence[int] | None = None, progress: bool = True,
 def _run(cfg, seeds, progress, run_dir, resume, stop, progress_fn) -> RunResult:
     cfg = validated(cfg)
     seeds = list(seeds) if seeds is not None else [cfg.seed]
+    loggers.check(cfg.log)   # before the folder is made: a missing package leaves no empty run folder
     folder = RunFolder(run_dir or cfg.run_dir or default_run_dir(cfg), resume, cfg.keep_checkpoints)
-    loggers.check(cfg.log)
     constrain, place = placement(cfg)
     trainer = training.make_train(cfg, constrain)
     pieces = trainer.compiled()
