@@ -131,6 +131,21 @@ def test_generated_tables_in_the_docs_match_their_data():
     assert found >= 1
 
 
+def test_a_marker_reads_as_the_command_does_and_a_missing_folder_is_an_error():
+    """A marker in the mode form (``summary --by X DIR``) gives the table its flag form gives, as
+    ``ucgr table`` does; a folder that is not there raises rather than printing another table."""
+    import pytest
+
+    mod = _frontier_table()
+    run = "docs/figures/navix-keycorridor-s3r2-random-1200k"
+    summary = mod._make(["summary", "--by", "steps", run], ROOT)
+    assert summary == mod._make(["--summary", "--by", "steps", run], ROOT)
+    assert summary.splitlines()[0].split("|")[-2].strip() == "ucgr > crl"
+    assert mod._make(["runs", run], ROOT) == mod._make([run], ROOT) != summary
+    with pytest.raises(FileNotFoundError, match="no such path"):
+        mod._make(["summary", run + "-typo"], ROOT)
+
+
 def test_the_readme_summary_shows_only_runs_at_todays_defaults(tmp_path):
     """The README's table (``--summary``) takes a run folder only if it trained at today's defaults
     for its task and method; another method's own settings do not count."""

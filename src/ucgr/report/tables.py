@@ -1,14 +1,13 @@
 """The docs' tables from committed run folders (metrics.csv, config.json): ``ucgr table``.
 
-    ucgr table docs/figures/navix-doorkey-onreach-stagger docs/figures/navix-critic-forward-gamma099 ...   # a row per run folder
-    ucgr table docs/figures/navix-cpu-onreach-next/navix-doorkey__substate__ucgr   # one run
-    ucgr table --collect sweeps/onreach-doorkey docs/figures/navix-doorkey-onreach-stagger   # a sweep's small files
-    ucgr table --update docs/results.md     # every marked table of a page regenerated
-    ucgr table --final docs/figures/pointmaze-u/final.csv ...   # ucgr plot's final.csv files, a row per task
-    ucgr table --summary DIR ...   # the README's table (IQM and interval per method, ucgr.report.verdicts)
-    ucgr table --claims DIR ...    # the paper's claims and their verdicts (ucgr.report.verdicts)
-    ucgr table --corr DIR ...      # what the curricula's scores track
-    ucgr table --file benchmarks/data/cell-sizes.txt   # a benchmark's committed table, verbatim
+    ucgr table runs DIR ...        # a row per run folder (a run, or a sweep of them)
+    ucgr table collect SWEEP DEST  # a sweep's small files, for the docs
+    ucgr table update docs/results.md     # every marked table of a page regenerated
+    ucgr table final CSV ...       # ucgr plot's final.csv files, a row per task
+    ucgr table summary DIR ...     # the README's table (IQM and interval per method, ucgr.report.verdicts)
+    ucgr table claims DIR ...      # the paper's claims and their verdicts (ucgr.report.verdicts)
+    ucgr table corr DIR ...        # what the curricula's scores track
+    ucgr table file benchmarks/data/cell-sizes.txt   # a benchmark's committed table, verbatim
 
 One row per run folder (a sweep cell: its seeds together): the settings that differ between the
 rows, final success (mean ± std over seeds), how many seeds reached 0.5, the mean env steps to a
@@ -140,18 +139,28 @@ def final_csv_table(files) -> str:
 
 
 def _make(args, root=Path(".")):
-    """The table a marker's arguments name."""
-    if args and args[0] == "--final":
-        return final_csv_table([root / a for a in args[1:]])
-    if args and args[0] == "--file":   # a committed benchmark's table, as its script wrote it
-        return (root / args[1]).read_text().rstrip("\n")
-    if args[:1] == ["--summary"] and args[1:2] == ["--by"]:   # a row per value of one setting
-        return verdicts.summary_table([root / a for a in args[3:]], by=args[2])
-    if args and args[0] in ("--summary", "--claims", "--corr"):
-        make = {"--summary": verdicts.summary_table, "--claims": verdicts.claims_table,
-                "--corr": verdicts.correlation_table}[args[0]]
-        return make([root / a for a in args[1:]])
-    return table([root / d for d in args])
+    """The table a marker's arguments name, in either form ``ucgr table`` takes: a mode (``summary
+    DIR``) or its flag (``--summary DIR``); folders alone are ``runs``. A path that does not exist is
+    an error: a mistyped marker must not regenerate as an empty or a different table."""
+    mode, rest = ("runs", list(args))
+    if args and args[0].lstrip("-") in _MODES:
+        mode, rest = args[0].lstrip("-"), list(args[1:])
+    by = None
+    if mode == "summary" and rest[:1] == ["--by"]:   # a row per value of one setting
+        by, rest = rest[1], rest[2:]
+    paths = [root / a for a in rest]
+    missing = [str(p) for p in paths if not p.exists()]
+    if missing or not paths:
+        raise FileNotFoundError(f"ucgr table {' '.join(args)}: no such path: {', '.join(missing) or '(none given)'}")
+    if mode == "file":   # a committed benchmark's table, as its script wrote it
+        return paths[0].read_text().rstrip("\n")
+    if mode == "summary":
+        return verdicts.summary_table(paths, by=by)
+    return {"runs": table, "final": final_csv_table, "claims": verdicts.claims_table,
+            "corr": verdicts.correlation_table}[mode](paths)
+
+
+_MODES = ("runs", "final", "file", "summary", "claims", "corr")   # ucgr table's modes that print a table
 
 
 def collect(src, dst):
@@ -189,13 +198,3 @@ def settings_markdown() -> str:
         extra = f" ({', '.join(f.metadata['choices'])})" if f.metadata["choices"] else ""
         lines.append(f"| `{flag}` | `{d}` | {f.metadata['help']}{extra} |")
     return "\n".join(lines)
-
-
-def main(argv) -> None:
-    if argv[:1] == ["--collect"]:
-        collect(argv[1], argv[2])
-    elif argv[:1] == ["--update"]:
-        for page in argv[1:]:
-            update(page)
-    else:
-        print(_make(argv))
