@@ -156,11 +156,13 @@ def _make(args, root=Path(".")):
         return paths[0].read_text().rstrip("\n")
     if mode == "summary":
         return verdicts.summary_table(paths, by=by)
-    return {"runs": table, "final": final_csv_table, "claims": verdicts.claims_table,
-            "corr": verdicts.correlation_table}[mode](paths)
+    return _MAKERS[mode](paths)
 
 
-_MODES = ("runs", "final", "file", "summary", "claims", "corr")   # ucgr table's modes that print a table
+# ucgr table's modes that print a table: these four from their paths alone, file and summary above
+_MAKERS = {"runs": table, "final": final_csv_table, "claims": verdicts.claims_table,
+           "corr": verdicts.correlation_table}
+_MODES = {*_MAKERS, "file", "summary"}
 
 
 def collect(src, dst):
