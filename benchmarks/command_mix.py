@@ -29,9 +29,9 @@ def mix(run_dir: Path) -> list[dict]:
     cfg = saved_run.saved_config(rundir.read_run(run_dir)[0])
     if not cfg.env.startswith("navix") or cfg.goal != "substate":
         raise SystemExit(f"{run_dir}: a Navix run with sub-state goals is needed (got {cfg.env}, {cfg.goal})")
-    trainer, carry, seeds, evals, _ = open_run(run_dir)
-    commanded = np.asarray(carry.cmd.goals)                        # (S, 2048, D)
-    buf = carry.buffer
+    trainer, state, seeds, evals, _ = open_run(run_dir)
+    commanded = np.asarray(state.monitor.cmd.goals)               # (S, 2048, D)
+    buf = state.carry.buffer
     rows = []
     for i, seed in enumerate(seeds):
         filled = int(buf.count[i])

@@ -23,7 +23,7 @@ CELLS = (("navix", "navix-doorkey"), ("antmaze-substate", "antmaze-u"))
 def check(suite: str, env: str, scale: str, rounds: int) -> dict:
     c = sw.suite_cells(suite, scale, tasks=[env], methods=["ucgr"])[0][0]
     size = sizing.cell_size(c.cfg, c.seeds)
-    trainer, like = restore.carry_shapes(c.cfg, c.seeds)
+    trainer, like = restore.state_shapes(c.cfg, c.seeds)
     pieces = trainer.compiled()
     keys = seed_keys(c.seeds)
     t0 = time.perf_counter()

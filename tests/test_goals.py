@@ -221,7 +221,7 @@ def test_whole_batch_subset_commands_the_single_argmin_to_every_env():
 
 def test_rank_correlation_matches_scipy_with_ties():
     stats = pytest.importorskip("scipy.stats")
-    from ucgr.training.evaluate import rank_correlation
+    from ucgr.training.diagnostics import rank_correlation
 
     rng = np.random.default_rng(0)
     x = rng.normal(size=300)

@@ -10,7 +10,7 @@ codes are one-hot and whose goal codes are the columns of f*.
 import jax.numpy as jnp
 import numpy as np
 
-from ucgr.training.evaluate import rank_correlation
+from ucgr.training.diagnostics import rank_correlation
 from ucgr.goals.minlse import minlse_scores
 
 N, GAMMA, T, K = 10, 0.9, 30, 256

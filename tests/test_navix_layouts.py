@@ -18,7 +18,7 @@ from ucgr.envs.navix.draws import solve_draws  # noqa: E402
 from ucgr.envs.navix.registry import CHANNEL_MAX, MAIN_TASKS, TAG_WALL, TOGGLE  # noqa: E402
 from ucgr.envs.spec import NAVIX_LAYOUT_DEFAULTS  # noqa: E402
 from ucgr.errors import ConfigError  # noqa: E402
-from ucgr.training import evaluate as evaluation  # noqa: E402
+from ucgr.envs.base import layout_key  # noqa: E402
 
 KEYS = jax.random.split(jax.random.PRNGKey(7), 256)
 HELD = {"empty": [1, 0, 0], "fourrooms": [1, 0, 0], "doorkey": [0, 1, 0], "keycorridor": [0, 0, 1]}
@@ -119,11 +119,11 @@ def test_doorkey_full_goals_and_door_flags_mean_the_same_in_every_layout():
 
 def test_no_evaluation_key_is_a_training_key():
     """Training resets take keys whose last word is even, evaluation resets keys whose last word is
-    odd (``layout_keys``), so the two sets are disjoint; every reset of a training run goes through
+    odd (``envs.base.layout_key``), so the two sets are disjoint; every reset of a training run goes through
     them: the keys of its fresh envs, every step of its rollouts and its evaluation, recorded at run
     time (the training rounds' rollouts are the prefill's, with the policy's actions)."""
     raw = jax.random.split(jax.random.PRNGKey(3), 4096)
-    train, ev = (np.asarray(evaluation.layout_keys(raw, evaluation=e)) for e in (False, True))
+    train, ev = (np.asarray(layout_key(raw, evaluation=e)) for e in (False, True))
     assert (train[:, 1] % 2 == 0).all() and (ev[:, 1] % 2 == 1).all()
     np.testing.assert_array_equal(train[:, 0], np.asarray(raw)[:, 0])
     np.testing.assert_array_equal(train[:, 1] >> 1, ev[:, 1] >> 1)    # the rest of each key is kept
@@ -159,14 +159,14 @@ def test_crl_commands_each_episode_its_own_evaluation_goal():
     tr = make_train(Config(env="navix-fourrooms", method="crl", on_reach="stay", **SMALL))
     own = jax.jit(jax.vmap(tr.task.episode_goal))
     c = jax.jit(tr.init)(jax.random.PRNGKey(1))
-    assert int(c.t[0]) == 0                                        # the prefill ended at an episode's start
-    np.testing.assert_array_equal(np.asarray(c.goal), np.asarray(own(c.env)))
-    c = jax.jit(lambda c: tr.rollout(c, jnp.zeros_like(c.goal), jax.random.PRNGKey(2), True))(c)
-    goals = np.asarray(c.goal)
-    np.testing.assert_array_equal(goals, np.asarray(own(c.env)))   # two episodes later, at a third's start
-    np.testing.assert_array_equal(goals, np.asarray(c.episode.goal))
+    assert int(c.carry.t[0]) == 0                                        # the prefill ended at an episode's start
+    np.testing.assert_array_equal(np.asarray(c.carry.goal), np.asarray(own(c.carry.env)))
+    c = jax.jit(lambda c: tr.rollout(c, jnp.zeros_like(c.carry.goal), jax.random.PRNGKey(2), True))(c)
+    goals = np.asarray(c.carry.goal)
+    np.testing.assert_array_equal(goals, np.asarray(own(c.carry.env)))   # two episodes later, at a third's start
+    np.testing.assert_array_equal(goals, np.asarray(c.carry.episode_goal))
     assert len({tuple(g) for g in goals}) > 1                      # eight layouts, their own goals
-    assert int(c.cmd.count) == 2 * SMALL["num_envs"] and float(c.cmd.reachable) == int(c.cmd.count)
+    assert int(c.monitor.cmd.count) == 2 * SMALL["num_envs"] and float(c.monitor.cmd.reachable) == int(c.monitor.cmd.count)
 
 
 def test_commanded_reachable_is_the_share_of_goals_off_the_walls_of_their_layout():
@@ -184,12 +184,12 @@ def test_commanded_reachable_is_the_share_of_goals_off_the_walls_of_their_layout
     def row9(env):
         return np.round(np.asarray(env.obs).reshape(E, H, W, 3)[:, 9, 1:9, 0] * CHANNEL_MAX[0]) != TAG_WALL
 
-    opening = 1 + row9(roll(c, c.goal).env).argmax(1)            # the layouts its episodes start next
+    opening = 1 + row9(roll(c, c.carry.goal).carry.env).argmax(1)            # the layouts its episodes start next
     cols = np.where(np.arange(E) % 2 == 0, opening, 1 + opening % 8)
     pending = jnp.asarray([[9.0, col, 1.0, 0.0, 0.0] for col in cols])
     c = roll(c, pending)
-    assert (row9(c.env).sum(1) == 1).all() and (1 + row9(c.env).argmax(1) == opening).all()
-    assert int(c.cmd.count) == E and float(c.cmd.reachable) == E / 2
+    assert (row9(c.carry.env).sum(1) == 1).all() and (1 + row9(c.carry.env).argmax(1) == opening).all()
+    assert int(c.monitor.cmd.count) == E and float(c.monitor.cmd.reachable) == E / 2
 
 
 # ------------------------------------------------------------------ settings

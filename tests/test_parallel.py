@@ -26,8 +26,8 @@ SCRIPT = textwrap.dedent("""
                   num_evals=2, eval_episodes=8, steps=256 + 2 * 2 * 128, ucgr_subset=4)
     cfg2 = base.replace(devices=2)
     tr = make_train(cfg2)
-    carry = placement(cfg2)[1](tr.compiled().fresh(jax.random.split(jax.random.PRNGKey(0), 1)))
-    shards = len(carry.buffer.obs.sharding.device_set)
+    state = placement(cfg2)[1](tr.compiled().fresh(jax.random.split(jax.random.PRNGKey(0), 1)))
+    shards = len(state.carry.buffer.obs.sharding.device_set)
     rows = {n: run(base.replace(devices=n), progress=False, run_dir=sys.argv[1] + f"/d{n}").rows for n in (1, 2)}
     print(json.dumps({"devices": jax.device_count(), "buffer_shards": shards, "rows": rows}))
 """)

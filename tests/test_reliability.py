@@ -385,8 +385,10 @@ def _poison_critic_at(monkeypatch, evaluation: int):
         def run_rounds(c, first_round, n, learning=True):
             bad = jnp.logical_and(jnp.asarray(first_round) == (evaluation - 1) * tr.rounds_per_eval,
                                   jnp.asarray(learning))
-            critic = jax.tree.map(lambda x: jnp.where(bad, x * jnp.nan, x), c.learner.critic)
-            return real_rounds(c._replace(learner=c.learner._replace(critic=critic)), first_round, n, learning)
+            ls = c.carry.learner
+            critic = jax.tree.map(lambda x: jnp.where(bad, x * jnp.nan, x), ls.critic)
+            return real_rounds(c._replace(carry=c.carry._replace(learner=ls._replace(critic=critic))), first_round, n,
+                               learning)
 
         tr.run_rounds = run_rounds
         return tr

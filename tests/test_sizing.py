@@ -18,7 +18,7 @@ from ucgr.sweep import plan as sw
 def test_the_dry_runs_state_is_what_the_compiled_program_holds(suite, env):
     c = sw.suite_cells(suite, "smoke", tasks=[env], methods=["ucgr"])[0][0]
     size = sizing.cell_size(c.cfg, c.seeds)
-    trainer, like = restore.carry_shapes(c.cfg, c.seeds)
+    trainer, like = restore.state_shapes(c.cfg, c.seeds)
     m = trainer.compiled().chunk.lower(like, 0, 1, True).compile().memory_analysis()
     # The carry goes in and comes out donated (aliased): what the program holds is one state.
     held = m.argument_size_in_bytes + m.output_size_in_bytes - m.alias_size_in_bytes

@@ -22,15 +22,15 @@ def test_two_vmapped_seeds_train_and_match_sequential(tiny_cfg, method):
     carry_v, metrics_v = jax.jit(trainer.train_seeds)(keys)
     assert metrics_v["easy/success"].shape == (2, tiny_cfg.num_evals)
     assert np.all(np.isfinite(np.asarray(metrics_v["train/critic_loss"])))
-    assert int(carry_v.learner.critic_opt[0].count[0]) == trainer.total_rounds * tiny_cfg.updates_per_round
+    assert int(carry_v.carry.learner.critic_opt[0].count[0]) == trainer.total_rounds * tiny_cfg.updates_per_round
     for i in range(2):
         carry_i, metrics_i = train(keys[i])
-        for a, b in zip(_leaves(carry_i.learner.critic), _leaves(jax.tree.map(lambda x: x[i], carry_v.learner.critic))):
+        for a, b in zip(_leaves(carry_i.carry.learner.critic), _leaves(jax.tree.map(lambda x: x[i], carry_v.carry.learner.critic))):
             np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-5)
-        for a, b in zip(_leaves(carry_i.learner.actor), _leaves(jax.tree.map(lambda x: x[i], carry_v.learner.actor))):
+        for a, b in zip(_leaves(carry_i.carry.learner.actor), _leaves(jax.tree.map(lambda x: x[i], carry_v.carry.learner.actor))):
             np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-5)
     # the two seeds are different runs
-    w0, w1 = (np.asarray(jax.tree.leaves(carry_v.learner.critic)[0][i]) for i in range(2))
+    w0, w1 = (np.asarray(jax.tree.leaves(carry_v.carry.learner.critic)[0][i]) for i in range(2))
     assert not np.allclose(w0, w1)
 
 
@@ -144,7 +144,7 @@ def test_number_of_environments_follows_the_task_family():
 def test_goal_diversity_of_scripted_commands():
     """distinct_goals and top_goal_share on a hand-counted list: goals a, a, a, b, c, b (6 commands,
     3 distinct, the most common 3 of 6), with two unused slots holding a fourth goal."""
-    from ucgr.training.evaluate import goal_diversity
+    from ucgr.training.diagnostics import goal_diversity
 
     a, b, c, d = [0.0, 1.0], [2.0, 1.0], [1.0, 2.0], [5.0, 5.0]
     goals = jnp.array([a, a, a, b, c, b, d, d])
@@ -166,7 +166,7 @@ def test_curriculum_diversity_of_a_run(tiny_cfg):
     # the last interval's commands, from the carry's ring (the evaluation resets only the count)
     n = int(np.asarray(metrics["curriculum/goals_commanded"])[-1])
     assert n >= 16
-    ring = np.asarray(c.cmd.goals)[(int(c.cmd.ptr) - 1 - np.arange(n)) % len(c.cmd.goals)]
+    ring = np.asarray(c.monitor.cmd.goals)[(int(c.monitor.cmd.ptr) - 1 - np.arange(n)) % len(c.monitor.cmd.goals)]
     easy = np.asarray(trainer.task.eval_goals["easy"])
     assert all(any(np.array_equal(g, e) for e in easy) for g in ring)
     _, counts = np.unique(ring, axis=0, return_counts=True)
@@ -200,11 +200,11 @@ def test_first_training_episodes_command_prefill_goals(tiny_cfg, method):
 
     trainer = make_train(tiny_cfg.replace(method=method))
     c = jax.jit(trainer.init)(jax.random.PRNGKey(0))
-    goal = np.asarray(c.goal)
+    goal = np.asarray(c.carry.goal)
     if method == "crl":
         source = np.asarray(trainer.task.eval_goals["easy"])
     else:
-        source = np.asarray(c.buffer.next_goal).reshape(-1, goal.shape[-1])
+        source = np.asarray(c.carry.buffer.next_goal).reshape(-1, goal.shape[-1])
     hit = (np.abs(goal[:, None, :] - source[None]).max(-1) == 0).any(1)
     assert hit.all()
     start = np.asarray(trainer.task.goal_of(trainer.task.reset(jax.random.PRNGKey(0)).obs))
@@ -258,7 +258,7 @@ def test_start_distance_correlation_is_known_on_a_layout(tiny_cfg, env):
     got = {}
     for name, scores in (("far high", d), ("far low", -d),
                          ("unrelated", jax.random.permutation(jax.random.PRNGKey(1), d))):
-        pool = c.strat._replace(goals=goals, scores=scores)
-        got[name] = float(diagnostics.frontier(tr, c._replace(strat=pool), achieved, jax.random.PRNGKey(2))["start_corr"])
+        pool = c.carry.strat._replace(goals=goals, scores=scores)
+        got[name] = float(tr.watch.frontier(c.carry._replace(strat=pool), achieved, jax.random.PRNGKey(2))["start_corr"])
     assert got["far high"] == pytest.approx(1.0) and got["far low"] == pytest.approx(-1.0), got
     assert abs(got["unrelated"]) < 0.5, got

@@ -44,12 +44,12 @@ class Interrupted(Fault):
 
 class StopRequested(Interrupted):
     """A signal asked the run to stop after chunk ``chunk`` of evaluation interval ``evaluation``:
-    raised by the chunk loop with the ``carry`` there; the run folder writes its checkpoint and
+    raised by the chunk loop with the ``state`` there; the run folder writes its checkpoint and
     reports an ``Interrupted`` that says how to resume."""
 
-    def __init__(self, carry, evaluation: int, chunk: int):
+    def __init__(self, state, evaluation: int, chunk: int):
         super().__init__("interrupted")
-        self.carry, self.evaluation, self.chunk = carry, evaluation, chunk
+        self.state, self.evaluation, self.chunk = state, evaluation, chunk
 
 
 def closest(name: str, options) -> str:

@@ -72,3 +72,26 @@ class Task:
     def drawn(self) -> bool:
         """Whether each episode runs on a layout of its own (``episode_goal`` is set)."""
         return self.episode_goal is not None
+
+    def train_reset(self, key) -> EnvState:
+        """A training episode's start: where layouts are drawn, on a layout of a training key."""
+        return self.reset(layout_key(key, evaluation=False) if self.drawn else key)
+
+    def eval_reset(self, key) -> EnvState:
+        """An evaluation episode's start: where layouts are drawn, on a layout no training reset draws."""
+        return self.reset(layout_key(key, evaluation=True) if self.drawn else key)
+
+
+def layout_key(key, evaluation: bool):
+    """``key`` (..., 2) as the reset key of a task that draws a layout per episode: the low bit of
+    its last word cleared for training, set for evaluation. The two sets of keys are disjoint, so
+    no evaluation episode's layout is drawn from a key any training episode used."""
+    import jax
+    import jax.numpy as jnp
+
+    typed = jax.dtypes.issubdtype(key.dtype, jax.dtypes.prng_key)
+    data = jax.random.key_data(key) if typed else key
+    word = data[..., -1]
+    word = word | jnp.uint32(1) if evaluation else word & jnp.uint32(0xFFFFFFFE)
+    data = data.at[..., -1].set(word)
+    return jax.random.wrap_key_data(data) if typed else data

@@ -76,7 +76,7 @@ def adapt(cut, seen, commands, step: float, top: float):
 def make(cfg, task, learner) -> GoalStrategy:
     n, c, e = cfg.mega_kde_samples, cfg.mega_candidates, cfg.n_envs
     every = refit_every(cfg, task)
-    start_obs = task.reset(jax.random.PRNGKey(0)).obs
+    start_obs = task.train_reset(jax.random.PRNGKey(0)).obs
     top = cfg.mega_q_cutoff if cfg.mega_q_cutoff is not None else (ADAPTIVE_START if cfg.mega_q_adaptive else 0.0)
     top = min(top, (c - 1) / c)     # at least one candidate is never cut
     use_q = cfg.mega_q_adaptive or cfg.mega_q_cutoff is not None

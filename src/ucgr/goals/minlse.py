@@ -43,10 +43,10 @@ def start_rows(task, learner, key, n: int):
     if task.discrete:
         a = task.action_dim
         starts = max(1, n // a)
-        obs = jax.vmap(task.reset)(jax.random.split(key, starts)).obs
+        obs = jax.vmap(task.train_reset)(jax.random.split(key, starts)).obs
         return jnp.repeat(obs, a, axis=0), jnp.tile(jnp.arange(a), starts)
     k_reset, k_act = jax.random.split(key)
-    obs = jax.vmap(task.reset)(jax.random.split(k_reset, n)).obs
+    obs = jax.vmap(task.train_reset)(jax.random.split(k_reset, n)).obs
     return obs, learner.random_action(k_act, n)
 
 

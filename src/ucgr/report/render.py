@@ -27,11 +27,11 @@ class _Frame(NamedTuple):
 
 
 def load_run(run_dir: Path):
-    """(trainer, carry of seed 0) restored from the newest checkpoint of ``run_dir``."""
+    """(trainer, state of seed 0) restored from the newest checkpoint of ``run_dir``."""
     from ucgr.training.restore import open_run
 
     run = open_run(run_dir)
-    return run.trainer, jax.tree.map(lambda x: x[0], run.carry)
+    return run.trainer, jax.tree.map(lambda x: x[0], run.state)
 
 
 def rollout(trainer, actor, goals, key, steps: int):
@@ -122,7 +122,7 @@ def render(run_dir, episodes: int = 3, steps: int = 0, seed: int = 0, every: int
     """Write the run's renders; returns {"png": path, "html": path or None, "success": {...}, "goals":
     the episodes' goals (N, D)}."""
     run_dir = Path(run_dir)
-    trainer, carry = load_run(run_dir)
+    trainer, state = load_run(run_dir)
     task = trainer.task
     if task.layout is None:
         raise ConfigError(f"task {task.name} has no maze layout to draw")
@@ -138,7 +138,7 @@ def render(run_dir, episodes: int = 3, steps: int = 0, seed: int = 0, every: int
         goals.append(g[pick])
         labels += [s] * len(pick)
     goals = np.concatenate(goals)
-    obs, succ, x, goals = rollout(trainer, carry.learner.actor, jnp.asarray(goals), jax.random.PRNGKey(seed), steps)
+    obs, succ, x, goals = rollout(trainer, state.carry.learner.actor, jnp.asarray(goals), jax.random.PRNGKey(seed), steps)
     out = run_dir / "render"
     rates = {s: float(np.mean([np.any(succ[:, n]) for n in range(len(labels)) if labels[n] == s]))
              for s in dict.fromkeys(labels)}

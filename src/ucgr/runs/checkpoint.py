@@ -81,16 +81,25 @@ def _uint_view(x: np.ndarray) -> np.ndarray:
     return x.view({1: np.uint8, 2: np.uint16, 4: np.uint32, 8: np.uint64}[x.dtype.itemsize])
 
 
+def _buffer(state):
+    """The replay buffer of a run's state (``State``, whose ``carry`` holds it) or of a bare carry."""
+    return getattr(getattr(state, "carry", state), "buffer", None)
+
+
+def _is_buffer_time(path) -> bool:
+    return jax.tree_util.keystr(path).endswith(_BUFFER_TIME)
+
+
 def _buffer_fill(carry) -> int | None:
-    """Filled time slots of the carry's replay buffer (the most over seeds), None without one."""
-    buf = getattr(carry, "buffer", None)
+    """Filled time slots of the state's replay buffer (the most over seeds), None without one."""
+    buf = _buffer(carry)
     if buf is None or not hasattr(buf, "count"):
         return None
     return int(np.max(np.asarray(jax.device_get(buf.count))))
 
 
 def _time_axis(carry) -> int:
-    return int(np.ndim(carry.buffer.ptr))  # the seed axes come first
+    return int(np.ndim(_buffer(carry).ptr))  # the seed axes come first
 
 
 def _encode(x: np.ndarray, trim: tuple[int, int] | None):
@@ -171,7 +180,7 @@ def encode(carry) -> tuple[dict, int]:
     host = jax.device_get([leaf for _, leaf in flat])
     for i, ((path, _), x) in enumerate(zip(flat, host)):
         x = np.asarray(x)
-        trim = (axis, fill) if fill is not None and jax.tree_util.keystr(path) in _BUFFER_TIME else None
+        trim = (axis, fill) if fill is not None and _is_buffer_time(path) else None
         stored, m = _encode(x, trim)
         entries[f"leaf_{i:05d}"] = stored
         if m is not None:
@@ -188,7 +197,7 @@ def size_bound(like, filled: int | None = None) -> int:
     total = 0
     for path, s in flat:
         shape = list(s.shape)
-        if filled is not None and jax.tree_util.keystr(path) in _BUFFER_TIME:
+        if filled is not None and _is_buffer_time(path):
             axis = _time_axis(like)
             shape[axis] = min(shape[axis], filled)
         total += int(np.prod(shape)) * np.dtype(s.dtype).itemsize + _ENTRY_OVERHEAD

@@ -66,10 +66,10 @@ def write_done(run_dir, info: dict) -> None:
 
 class Start(NamedTuple):
     """What a run starts from: config.json's resolved settings, and on a resume the checkpoint's
-    carry, position and file and the metrics rows kept up to it."""
+    state, position and file and the metrics rows kept up to it."""
     resolved: dict
     rows: list
-    carry: Any = None
+    state: Any = None
     evaluation: int = 0
     chunk: int = 0
     checkpoint: Path | None = None
@@ -112,7 +112,7 @@ class RunFolder:
         if isinstance(e, StopRequested):
             self.writing = Write("the checkpoint at the stop", self.ckdir)
             try:
-                path = ckpt.save(self.ckdir, e.carry, e.evaluation, e.chunk, self.keep)
+                path = ckpt.save(self.ckdir, e.state, e.evaluation, e.chunk, self.keep)
             except OSError as err:
                 self._no_space(err)
                 raise
@@ -150,7 +150,7 @@ class RunFolder:
         """Before compiling: the checkpoints' disk checked (``keep`` kept plus the one being written,
         ``need_one`` bytes each at most; ``disk_line`` says so), config.json written (a new run, or a
         resume whose settings changed: it then says what the run goes on with, resumes.jsonl what
-        changed), and on a resume the last checkpoint loaded (``like``: the carry's shapes) and the
+        changed), and on a resume the last checkpoint loaded (``like``: the state's shapes) and the
         metrics rows cut back to it."""
         free, keep, resume = shutil.disk_usage(self.path).free, self.keep, self.resume
         need = need_one * (keep + 1)
@@ -165,7 +165,7 @@ class RunFolder:
         self.writing = None
         if not resume:
             return Start(resolved, [])
-        carry, e0, q0, found = ckpt.load_latest(self.ckdir, like)
+        state, e0, q0, found = ckpt.load_latest(self.ckdir, like)
         ckpt.remove_partial(self.ckdir)
         # Rows after the checkpoint are redone: the files are cut back to it before the next row is
         # written (an interruption before then leaves them as they were).
@@ -175,13 +175,13 @@ class RunFolder:
             f.write(json.dumps({"checkpoint": found.name, "eval": e0, "chunk": q0, "changed": changed or {},
                                 "time": _dt.datetime.now().isoformat(timespec="seconds")}) + "\n")
         self.writing = None
-        return Start(resolved, [r for r in rows if r["eval"] <= e0], carry, e0, q0, found)
+        return Start(resolved, [r for r in rows if r["eval"] <= e0], state, e0, q0, found)
 
-    def evaluated(self, rows: list[dict], evaluation: int, trainer, picture, carry, final: dict | None = None
+    def evaluated(self, rows: list[dict], evaluation: int, trainer, picture, state, final: dict | None = None
                   ) -> Path | None:
         """An evaluation's files: one whole row per seed in both metrics files (flushed and fsynced);
         after the last one (``final``: summary.json's contents) params.msgpack and summary.json, the
-        mark of a complete run; where ``carry`` is given a checkpoint; then the curriculum frame
+        mark of a complete run; where ``state`` is given a checkpoint; then the curriculum frame
         (returned; None for a task without a layout). The rows come first, so a checkpoint never runs
         ahead of them; summary.json comes before the last checkpoint, so a run stopped between the
         last rows and summary.json resumes from the checkpoint before and redoes the last interval."""
@@ -194,12 +194,12 @@ class RunFolder:
         self.writer.write(rows)
         if final is not None:
             self.writing = Write("params.msgpack")
-            ckpt.save_params(self.path / "params.msgpack", carry.learner)
+            ckpt.save_params(self.path / "params.msgpack", state.carry.learner)
             self.writing = Write("summary.json")
             (self.path / "summary.json").write_text(json.dumps(final, indent=2) + "\n")
-        if carry is not None:
+        if state is not None:
             self.writing = Write(f"checkpoint {ckpt._name(evaluation, 0)}", self.ckdir)
-            ckpt.save(self.ckdir, carry, evaluation, 0, self.keep)
+            ckpt.save(self.ckdir, state, evaluation, 0, self.keep)
         frame = None
         if trainer.task.layout is not None:
             # matplotlib, imported by a run that draws frames only (kept off the CLI's start-up and sweep planning)

@@ -25,9 +25,9 @@ def cell_size(cfg, seeds) -> CellSize:
     # JAX, off the path of planning a sweep (``ucgr sweep`` without --dry-run sizes nothing)
     from ucgr.runs import checkpoint as ckpt
     from ucgr.training.driver import state_bytes
-    from ucgr.training.restore import carry_shapes
+    from ucgr.training.restore import state_shapes
 
-    trainer, like = carry_shapes(cfg, seeds)
+    trainer, like = state_shapes(cfg, seeds)
     filled = (trainer.cfg.prefill_rounds + trainer.total_rounds) * trainer.cfg.unroll_length
     return CellSize(state_bytes(like), ckpt.size_bound(like, filled), trainer.cfg.keep_checkpoints)
 

@@ -81,36 +81,40 @@ def _cases(cfg: Config, rounds: int, seeds: Sequence[int], parts: bool):
     cfg = tr.cfg   # with the action space's defaults filled in
     cases = []
     t0 = time.perf_counter()
-    carry = jax.block_until_ready(jax.jit(tr.init)(jax.random.PRNGKey(0)))
+    state = jax.block_until_ready(jax.jit(tr.init)(jax.random.PRNGKey(0)))
+    carry = state.carry
     init_s = time.perf_counter() - t0
     if parts:
-        def acting(c):
-            def body(c, k):
-                return tr.rollout(c, c.goal, k, learning=True), None
-            return jax.lax.scan(body, c, jax.random.split(c.key, rounds))[0]
+        def acting(st):
+            def body(st, k):
+                return tr.rollout(st, st.carry.goal, k, learning=True), None
+            return jax.lax.scan(body, st, jax.random.split(st.carry.key, rounds))[0]
 
-        def updates(c):
+        def updates(st):
+            c = st.carry
+
             def body(ls, k):
                 b = replay.sample(c.buffer, k, cfg.batch_size, cfg.gamma)
                 return tr.learner.update(ls, b, k)[0], None
             ls = jax.lax.scan(body, c.learner, jax.random.split(c.key, rounds * cfg.updates_per_round))[0]
-            return c._replace(learner=ls, key=jax.random.fold_in(c.key, 1))
+            return st._replace(carry=c._replace(learner=ls, key=jax.random.fold_in(c.key, 1)))
 
-        def random_acting(c):
-            def body(c, k):
-                return tr.rollout(c, c.goal, k, learning=False), None
-            return jax.lax.scan(body, c, jax.random.split(c.key, rounds))[0]
+        def random_acting(st):
+            def body(st, k):
+                return tr.rollout(st, st.carry.goal, k, learning=False), None
+            return jax.lax.scan(body, st, jax.random.split(st.carry.key, rounds))[0]
 
-        cases.append(_Case(f"{cfg.method}/random_acting", jax.jit(random_acting), carry, rounds * cfg.steps_per_round))
-        cases.append(_Case(f"{cfg.method}/acting", jax.jit(acting), carry, rounds * cfg.steps_per_round))
-        cases.append(_Case(f"{cfg.method}/updates", jax.jit(updates), carry, rounds * cfg.updates_per_round))
+        cases.append(_Case(f"{cfg.method}/random_acting", jax.jit(random_acting), state, rounds * cfg.steps_per_round))
+        cases.append(_Case(f"{cfg.method}/acting", jax.jit(acting), state, rounds * cfg.steps_per_round))
+        cases.append(_Case(f"{cfg.method}/updates", jax.jit(updates), state, rounds * cfg.updates_per_round))
         eval_steps = len(tr.eval_sets) * len(tr.eval_policies) * cfg.eval_episodes * tr.task.episode_length
-        def evaluate(c):
-            c2, m, _ = tr.evaluate(c)
+        def evaluate(st):
+            st2, m, _ = tr.evaluate(st)
             # Keep the metrics alive, or XLA drops the whole evaluation rollout as dead code.
-            return c2._replace(stats={**c2.stats, "n": c2.stats["n"] + 0.0 * m["easy/success"]})
+            stats = st2.monitor.stats
+            return st2._replace(monitor=st2.monitor._replace(stats={**stats, "n": stats["n"] + 0.0 * m["easy/success"]}))
 
-        cases.append(_Case(f"{cfg.method}/evaluate", jax.jit(evaluate), carry, eval_steps))
+        cases.append(_Case(f"{cfg.method}/evaluate", jax.jit(evaluate), state, eval_steps))
         # XLA's own count for one update (a scan's cost analysis counts its body once, so not the case above).
         one = jax.jit(lambda ls, buf, k: tr.learner.update(ls, replay.sample(buf, k, cfg.batch_size, cfg.gamma), k)[0])
         cost = one.lower(carry.learner, carry.buffer, carry.key).compile().cost_analysis()
@@ -119,7 +123,7 @@ def _cases(cfg: Config, rounds: int, seeds: Sequence[int], parts: bool):
         cases.append(_matmul_case(cfg.method, cfg.batch_size, tr.learner._obs_in(jnp.zeros((1, tr.task.obs_dim))).shape[-1],
                                   cfg.hidden, rounds * cfg.updates_per_round))
     for n in seeds:
-        c = carry if n == 1 else jax.block_until_ready(
+        c = state if n == 1 else jax.block_until_ready(
             jax.jit(tr.init_seeds)(jax.vmap(jax.random.PRNGKey)(jnp.arange(n, dtype=jnp.uint32))))
         f = (jax.jit(tr.run_rounds, static_argnums=2) if n == 1 else
              jax.jit(jax.vmap(tr.run_rounds, in_axes=(0, None, None)), static_argnums=2))

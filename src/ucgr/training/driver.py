@@ -36,7 +36,6 @@ from ucgr.errors import ConfigError, Interrupted, NonFiniteError, StopRequested
 from ucgr.runs import checkpoint as ckpt
 from ucgr.runs import loggers
 from ucgr.runs.folder import RunFolder
-from ucgr.training.evaluate import first_found
 from ucgr.training import trainer as training   # training.make_train looked up at each run (tests replace it)
 from ucgr.training.placement import placement
 
@@ -86,15 +85,15 @@ def physical_memory() -> int | None:
         return None
 
 
-def state_bytes(carry_shape) -> int:
+def state_bytes(state_shape) -> int:
     """Bytes of the training state (what a checkpoint holds), from its shapes alone."""
-    return sum(int(np.prod(x.shape)) * x.dtype.itemsize for x in jax.tree.leaves(carry_shape))
+    return sum(int(np.prod(x.shape)) * x.dtype.itemsize for x in jax.tree.leaves(state_shape))
 
 
-def check_memory(cfg, carry_shape, n_seeds: int) -> None:
+def check_memory(cfg, state_shape, n_seeds: int) -> None:
     """Refuse, before compiling, a run whose training state alone cannot fit in this machine's memory
     (the replay buffer dominates it: buffer_size x (observation + goal) floats per seed)."""
-    have, need = physical_memory(), state_bytes(carry_shape)
+    have, need = physical_memory(), state_bytes(state_shape)
     if have and cfg.devices == 1 and need > 0.8 * have:
         per_seed = need / n_seeds / 2 ** 30
         raise ConfigError(
@@ -103,10 +102,10 @@ def check_memory(cfg, carry_shape, n_seeds: int) -> None:
             f"lower --buffer-size or --num-seeds")
 
 
-def check_position(carry, name: str, rounds: int, steps_per_round: int) -> None:
+def check_position(state, name: str, rounds: int, steps_per_round: int) -> None:
     """A checkpoint's environment steps match the round its name says (a release that split the
     evaluation interval into other chunks would resume from the wrong round)."""
-    steps = np.asarray(jax.device_get(carry.env_steps)).ravel()
+    steps = np.asarray(jax.device_get(state.carry.env_steps)).ravel()
     if not np.all(steps == rounds * steps_per_round):
         raise ConfigError(f"checkpoint {name} holds {int(steps[0]):,} environment steps per seed, not the "
                           f"{rounds * steps_per_round:,} its chunk number means here (written by a release that "
@@ -163,26 +162,26 @@ class Progress:
         self._event("the run ended", event="close")
 
 
-def interval(pieces, carry, evaluation: int, first_round: int, bounds, q_first: int, steps_per_round: int,
+def interval(pieces, state, evaluation: int, first_round: int, bounds, q_first: int, steps_per_round: int,
              clock: Clock, bar: Progress, stop):
     """The chunks of evaluation interval ``evaluation`` (its rounds from ``first_round``) from chunk
     ``q_first``, progress after each. A chunk that leaves a non-finite value raises NonFiniteError;
-    a signal, StopRequested with the carry after the chunk (a second one: KeyboardInterrupt)."""
+    a signal, StopRequested with the state after the chunk (a second one: KeyboardInterrupt)."""
     for q in range(q_first, len(bounds) - 1):
         t0 = time.perf_counter()
         n_rounds = bounds[q + 1] - bounds[q]
-        carry = jax.block_until_ready(pieces.chunk(carry, first_round + bounds[q], n_rounds, True))
+        state = jax.block_until_ready(pieces.chunk(state, first_round + bounds[q], n_rounds, True))
         clock.chunk(time.perf_counter() - t0, n_rounds * steps_per_round)
-        bad = [k for k, ok in jax.device_get(pieces.finite(carry)).items() if not np.all(ok)]
+        bad = [k for k, ok in jax.device_get(pieces.finite(state)).items() if not np.all(ok)]
         if bad:
             raise NonFiniteError(f"non-finite {', '.join(bad)} during evaluation interval {evaluation + 1} "
-                                 f"(by env step {int(np.asarray(carry.env_steps)[0]):,})")
+                                 f"(by env step {int(np.asarray(state.carry.env_steps)[0]):,})")
         bar.advance(n_rounds * steps_per_round)
         if stop.at_once:   # a second signal whose KeyboardInterrupt was lost (raised in a callback)
             raise KeyboardInterrupt
         if stop.requested:
-            raise StopRequested(carry, evaluation, q + 1)
-    return carry
+            raise StopRequested(state, evaluation, q + 1)
+    return state
 
 
 # ------------------------------------------------------------------------------------------------
@@ -228,16 +227,16 @@ def _run(cfg, seeds, progress, run_dir, resume, stop, progress_fn) -> RunResult:
         e0, q0 = begun.evaluation, begun.chunk
         done_rounds = cfg.prefill_rounds + e0 * trainer.rounds_per_eval + bounds[q0]
         if resume:
-            carry = place(begun.carry)
-            check_position(carry, begun.checkpoint.name, done_rounds, cfg.steps_per_round)
+            state = place(begun.state)
+            check_position(state, begun.checkpoint.name, done_rounds, cfg.steps_per_round)
         t_start = time.perf_counter()
         # steps done before this start count as initial, not as progress: the rate stays true on a resume
         bar.start(f"{cfg.env} {cfg.method}", trainer.total_steps * len(seeds),
                   done_rounds * cfg.steps_per_round * len(seeds))
         try:
             if not resume:
-                carry = pieces.chunk(place(pieces.fresh(keys)), 0, cfg.prefill_rounds, False)
-                carry = jax.block_until_ready(pieces.after_prefill(carry))
+                state = pieces.chunk(place(pieces.fresh(keys)), 0, cfg.prefill_rounds, False)
+                state = jax.block_until_ready(pieces.after_prefill(state))
             if stop.requested:   # before the first chunk: nothing trained since the start or the checkpoint
                 raise Interrupted(f"interrupted before training resumed; {begun.checkpoint.name} is unchanged. "
                                   f"Resume with: ucgr train --resume {folder.path}" if resume else
@@ -248,10 +247,10 @@ def _run(cfg, seeds, progress, run_dir, resume, stop, progress_fn) -> RunResult:
                 log.info(f"resumed from {begun.checkpoint.name}: evaluation {e0}, chunk {q0}")
             clock = Clock(t_start)
             for e in range(e0, cfg.num_evals):
-                carry = interval(pieces, carry, e, e * trainer.rounds_per_eval, bounds, q0 if e == e0 else 0,
+                state = interval(pieces, state, e, e * trainer.rounds_per_eval, bounds, q0 if e == e0 else 0,
                                  cfg.steps_per_round * len(seeds), clock, bar, stop)
                 result.compile_time = clock.first_update
-                carry, metrics, picture = pieces.evaluate(carry)
+                state, metrics, picture = pieces.evaluate(state)
                 metrics, picture = jax.device_get(metrics), jax.device_get(picture)
                 steps, last = int(metrics["env_steps"][0]), e + 1 == cfg.num_evals
                 result.wall_time = time.perf_counter() - t_start
@@ -264,10 +263,10 @@ def _run(cfg, seeds, progress, run_dir, resume, stop, progress_fn) -> RunResult:
                     "steps_per_sec": clock.sps, "seeds": seeds,
                     "env_steps_per_update": begun.resolved["env_steps_per_update"],
                     "final": {k: v for k, v in rows[-1].items() if "/" in k},
-                    "eval_goal_first_found": first_found(trainer.found_slices, carry, seeds)}
+                    "eval_goal_first_found": trainer.watch.first_found(state.monitor, seeds)}
                 keep = (e + 1) % cfg.checkpoint_every == 0 or last
                 frame = folder.evaluated(rows, e + 1, trainer, jax.tree.map(lambda x: x[0], picture),
-                                         carry if keep else None, final)
+                                         state if keep else None, final)
                 live.rows(rows)
                 if frame is not None:
                     live.image("curriculum", frame, steps)
@@ -279,5 +278,5 @@ def _run(cfg, seeds, progress, run_dir, resume, stop, progress_fn) -> RunResult:
         finally:
             bar.close()
         live.close()
-    result.env_steps = int(np.asarray(carry.env_steps)[0])
+    result.env_steps = int(np.asarray(state.carry.env_steps)[0])
     return result

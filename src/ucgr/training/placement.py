@@ -27,25 +27,22 @@ def make_mesh(n_devices: int) -> Mesh:
     return Mesh(np.asarray(devs[:n_devices]), (AXIS,))
 
 
-def carry_shardings(carry, mesh: Mesh, seed_axis: bool):
-    """NamedShardings for a training carry: env-major leaves split, the rest replicated."""
+def state_shardings(state, mesh: Mesh, num_envs: int, seed_axis: bool):
+    """NamedShardings for a run's state, each leaf's from its shape: a leaf laid out per environment
+    (an axis of ``num_envs`` first, or second after the buffer's time axis) is split on that axis,
+    everything else replicated. A leaf whose other axes happen to have ``num_envs`` entries may be
+    split there instead: where it is laid out changes the time a step takes, never its numbers."""
     off = 1 if seed_axis else 0
-    repl = NamedSharding(mesh, P())
 
-    def split(axis):
-        def f(x):
-            parts = [None] * x.ndim
-            parts[axis + off] = AXIS
-            return NamedSharding(mesh, P(*parts))
-        return f
+    def sharding(x):
+        parts = [None] * x.ndim
+        for axis in (off, off + 1):
+            if axis < x.ndim and x.shape[axis] == num_envs:
+                parts[axis] = AXIS
+                break
+        return NamedSharding(mesh, P(*parts))
 
-    s = jax.tree.map(lambda _: repl, carry)
-    b = carry.buffer
-    return s._replace(
-        env=jax.tree.map(split(0), carry.env), t=split(0)(carry.t), ep_id=split(0)(carry.ep_id),
-        goal=split(0)(carry.goal),
-        buffer=s.buffer._replace(obs=split(1)(b.obs), action=split(1)(b.action),
-                                 next_goal=split(1)(b.next_goal), ep_id=split(1)(b.ep_id)))
+    return jax.tree.map(sharding, state)
 
 
 def batch_constraint(mesh: Mesh):
@@ -59,13 +56,14 @@ def batch_constraint(mesh: Mesh):
 
 def placement(cfg):
     """(constrain_batch, place) for ``cfg.devices`` local devices: the batch constraint the Trainer is
-    built with, and the function that lays a (seed-batched) carry out over the devices; both the
+    built with, and the function that lays a (seed-batched) state out over the devices; both the
     identity on one device."""
     n = cfg.devices or jax.device_count()
     if n == 1:
-        return (lambda batch: batch), (lambda carry: carry)
+        return (lambda batch: batch), (lambda state: state)
     if cfg.n_envs % n or cfg.batch_size % n:
         raise ConfigError(f"num_envs ({cfg.n_envs}) and batch_size ({cfg.batch_size}) must be divisible by "
                           f"the {n} devices")
     mesh = make_mesh(n)
-    return batch_constraint(mesh), lambda carry: jax.device_put(carry, carry_shardings(carry, mesh, seed_axis=True))
+    return batch_constraint(mesh), lambda state: jax.device_put(
+        state, state_shardings(state, mesh, cfg.n_envs, seed_axis=True))

@@ -1,4 +1,4 @@
-"""A run's Trainer and carry rebuilt from its settings: their shapes (to size a cell or restore a
+"""A run's Trainer and state rebuilt from its settings: their shapes (to size a cell or restore a
 checkpoint) and a finished or interrupted run opened from its folder (``ucgr render``, the
 benchmark scripts and tests read runs through ``open_run``)."""
 
@@ -19,14 +19,14 @@ from ucgr.training.trainer import make_train
 
 class OpenRun(NamedTuple):
     trainer: Any      # the Trainer of the run's saved settings
-    carry: Any        # its newest checkpoint, every seed (leading axis)
+    state: Any        # its newest checkpoint, every seed (leading axis)
     seeds: list
     evaluation: int   # evaluations done at that checkpoint
     checkpoint: Path
 
 
-def carry_shapes(cfg, seeds):
-    """The cell's Trainer and its carry as ShapeDtypeStructs (every seed)."""
+def state_shapes(cfg, seeds):
+    """The cell's Trainer and its state as ShapeDtypeStructs (every seed)."""
     trainer = make_train(cfg)
     return trainer, jax.eval_shape(trainer.compiled().fresh, seed_keys(seeds))   # nothing compiled or allocated
 
@@ -39,6 +39,6 @@ def open_run(run_dir) -> OpenRun:
     if got is None:
         raise ConfigError(f"no config.json in {run_dir}: not a run directory")
     saved, seeds = got
-    trainer, like = carry_shapes(saved_config(saved), seeds)
-    carry, evaluation, _, path = ckpt.load_latest(run_dir / "checkpoints", like)
-    return OpenRun(trainer, carry, list(seeds), evaluation, path)
+    trainer, like = state_shapes(saved_config(saved), seeds)
+    state, evaluation, _, path = ckpt.load_latest(run_dir / "checkpoints", like)
+    return OpenRun(trainer, state, list(seeds), evaluation, path)
