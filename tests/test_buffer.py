@@ -107,15 +107,15 @@ def test_navix_buffer_stores_uint8_and_trains_as_float32():
             tr.task = dataclasses.replace(tr.task, obs_levels=None, goal_levels=None)
         results[compact] = jax.jit(lambda k: tr.run_rounds(tr.init(k), 0, 4, False))(jax.random.PRNGKey(0))
         trainers[compact] = tr
-    assert results[True].buffer.obs.dtype == jnp.uint8 and results[True].buffer.next_goal.dtype == jnp.uint8
-    assert results[False].buffer.obs.dtype == jnp.float32
-    batch = replay.sample(results[True].buffer, jax.random.PRNGKey(1), 32, 0.9)
-    ref = replay.sample(results[False].buffer, jax.random.PRNGKey(1), 32, 0.9)
+    assert results[True].carry.buffer.obs.dtype == jnp.uint8 and results[True].carry.buffer.next_goal.dtype == jnp.uint8
+    assert results[False].carry.buffer.obs.dtype == jnp.float32
+    batch = replay.sample(results[True].carry.buffer, jax.random.PRNGKey(1), 32, 0.9)
+    ref = replay.sample(results[False].carry.buffer, jax.random.PRNGKey(1), 32, 0.9)
     np.testing.assert_array_equal(np.asarray(batch.obs), np.asarray(ref.obs))
     np.testing.assert_array_equal(np.asarray(batch.goal), np.asarray(ref.goal))
     grads = {}
     for compact, b in ((True, batch), (False, ref)):
-        lrn, ls = trainers[compact].learner, results[compact].learner
+        lrn, ls = trainers[compact].learner, results[compact].carry.learner
         c_grad, aux = jax.jit(jax.grad(lrn.critic_loss, has_aux=True))(ls.critic, b)
         shared = lrn.shared_forward(aux)
         a_grad = jax.jit(lambda a: jax.grad(lrn.actor_loss, has_aux=True)(a, ls.critic, ls.log_alpha, b,

@@ -87,8 +87,8 @@ def test_runner_writes_run_directory(tiny_cfg, tmp_path):
     from ucgr.runs.checkpoint import load_params, save_params as _save_params
 
     fresh = jax.vmap(make_train(tiny_cfg.replace(method="ucgr")).fresh)(jnp.stack([jax.random.PRNGKey(5)]))
-    got = load_params(d / "params.msgpack", fresh.learner)
-    assert not np.allclose(_leaves(got.critic)[0], _leaves(fresh.learner.critic)[0])
+    got = load_params(d / "params.msgpack", fresh.carry.learner)
+    assert not np.allclose(_leaves(got.critic)[0], _leaves(fresh.carry.learner.critic)[0])
     _save_params(tmp_path / "again.msgpack", got)
     assert (tmp_path / "again.msgpack").read_bytes() == (d / "params.msgpack").read_bytes()
 

@@ -37,7 +37,7 @@ class Learner:
         self.cfg, self.task = cfg, task
         self.discrete = task.discrete
         # obs_dim here is what the networks see (a task may code its observation, e.g. one-hot)
-        net_obs_dim = self._obs_in(jnp.zeros((1, task.obs_dim))).shape[-1]
+        net_obs_dim = self.obs_in(jnp.zeros((1, task.obs_dim))).shape[-1]
         self.critic_net = Critic(hidden, cfg.repr_dim, net_obs_dim, task.action_dim, cfg.layer_norm, cfg.sa_encoder)
         self.actor_net = (CategoricalActor(hidden, task.action_dim, cfg.actor_logit_cap or None) if task.discrete
                           else GaussianActor(hidden, task.action_dim))
@@ -52,10 +52,12 @@ class Learner:
         else:
             self.target_entropy = -float(task.action_dim)
 
-    def _obs_in(self, obs):
+    def obs_in(self, obs):
+        """What the networks see of an observation (the task's features of it, or itself)."""
         return obs if self.task.obs_features is None else self.task.obs_features(obs)
 
-    def _goal_in(self, goal):
+    def goal_in(self, goal):
+        """What the networks see of a goal."""
         return goal if self.task.goal_features is None else self.task.goal_features(goal)
 
     def _action_in(self, action):
@@ -64,13 +66,13 @@ class Learner:
     def init(self, key) -> LearnerState:
         kc, ka = jax.random.split(key)
         t = self.task
-        obs = self._obs_in(jnp.zeros((1, t.obs_dim)))
-        goal = self._goal_in(jnp.zeros((1, t.goal_dim)))
+        obs = self.obs_in(jnp.zeros((1, t.obs_dim)))
+        goal = self.goal_in(jnp.zeros((1, t.goal_dim)))
         act = jnp.zeros((1, t.action_dim))
         critic = self.critic_net.init(kc, obs, act, goal)
         actor = self.actor_net.init(ka, obs, goal)
-        # alpha_init: discrete tasks start cooler than SAC's usual 1, which kept a categorical policy
-        # uniform for a long time next to its small critic gaps (measured on navix-empty).
+        # alpha_init: discrete tasks start cooler than SAC's usual 1, which keeps a categorical policy
+        # uniform for a long time next to its small critic gaps (docs/decisions.md).
         log_alpha = jnp.log(jnp.asarray(self.cfg.alpha_init, jnp.float32))
         return LearnerState(critic, actor, log_alpha, self.critic_tx.init(critic),
                             self.actor_tx.init(actor), self.alpha_tx.init(log_alpha))
@@ -80,19 +82,19 @@ class Learner:
         return self.encode_sa_raw(critic, obs, self._action_in(action))
 
     def encode_sa_raw(self, critic, obs, action_in):
-        return self.critic_net.apply(critic, self._obs_in(obs), action_in, method=Critic.encode_sa)
+        return self.critic_net.apply(critic, self.obs_in(obs), action_in, method=Critic.encode_sa)
 
     def encode_g(self, critic, goal):
-        return self.critic_net.apply(critic, self._goal_in(goal), method=Critic.encode_g)
+        return self.critic_net.apply(critic, self.goal_in(goal), method=Critic.encode_g)
 
     def q_all(self, critic, obs, goal):
         """f(s, a, g) for every discrete action: (N, A) for rows of obs and goals."""
-        sa_all = self.critic_net.apply(critic, self._obs_in(obs), method=Critic.encode_sa_all)
+        sa_all = self.critic_net.apply(critic, self.obs_in(obs), method=Critic.encode_sa_all)
         return paired_energy(sa_all, self.encode_g(critic, goal)[:, None, :], self.cfg.energy)
 
     def policy_out(self, actor, obs, goal):
         """The actor network's output: logits (discrete) or (mean, log_std)."""
-        return self.actor_net.apply(actor, self._obs_in(obs), self._goal_in(goal))
+        return self.actor_net.apply(actor, self.obs_in(obs), self.goal_in(goal))
 
     @property
     def shares_forward(self) -> bool:
@@ -107,7 +109,7 @@ class Learner:
     def critic_loss(self, critic, batch: Batch):
         if self.shares_forward:
             # What HeadsEncoder.__call__ computes, with every action's phi kept for the actor.
-            sa_all = self.critic_net.apply(critic, self._obs_in(batch.obs), method=Critic.encode_sa_all)
+            sa_all = self.critic_net.apply(critic, self.obs_in(batch.obs), method=Critic.encode_sa_all)
             sa = jnp.einsum("...a,...ad->...d", self._action_in(batch.action), sa_all)
         else:
             sa = self.encode_sa(critic, batch.obs, batch.action)
@@ -124,9 +126,9 @@ class Learner:
         """The actor's goals: eq. 7 draws them independently of the states, p(s) p(g), while a
         batch's positive is its own state's future. The first ``actor_random_goals`` fraction of
         rows takes the previous row's positive (rows are independent draws, so that is a draw
-        from the goal marginal), as the original CRL code's ``random_goals``. Measured on a
-        gridworld: with own futures only, a state where the agent got stuck is trained almost only
-        towards itself, and the actor kept a no-op there that the critic already ranked last."""
+        from the goal marginal), as the original CRL code's ``random_goals``. With own futures only,
+        a state where the agent got stuck is trained almost only towards itself, and the actor keeps
+        a no-op there that the critic already ranks last (docs/decisions.md)."""
         n = int(round(self.cfg.actor_random_goals * goal.shape[0]))
         if n == 0:
             return goal

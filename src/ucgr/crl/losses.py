@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import optax
 
 
 def infonce_loss(logits, logsumexp_coef, direction: str = "forward"):
@@ -22,16 +23,17 @@ def infonce_loss(logits, logsumexp_coef, direction: str = "forward"):
     Returns (loss, aux). aux keeps the logits' column logsumexps: UCGR's MinLSE scores of the
     batch's positive goals, so goal selection needs no second forward pass.
     """
+    k = logits.shape[0]
+    positives = jnp.arange(k)
     row_lse = jax.nn.logsumexp(logits, axis=1)
     col_lse = jax.nn.logsumexp(logits, axis=0)
     diag = jnp.diag(logits)
-    nce = jnp.mean(row_lse - diag)
+    nce = jnp.mean(optax.softmax_cross_entropy_with_integer_labels(logits, positives))
     if direction == "symmetric":
-        nce = 0.5 * (nce + jnp.mean(col_lse - diag))
+        nce = 0.5 * (nce + jnp.mean(optax.softmax_cross_entropy_with_integer_labels(logits.T, positives)))
     elif direction != "forward":
         raise ValueError(f"unknown InfoNCE direction {direction}")
     reg = logsumexp_coef * jnp.mean(row_lse ** 2)
-    k = logits.shape[0]
     aux = {
         "critic_nce": nce,
         "critic_reg": reg,
@@ -56,9 +58,8 @@ def discrete_actor_loss(q_all, logits_pi, alpha, kind: str = "expected"):
     ``kind="target"``: the cross-entropy from the closed-form minimiser of that objective,
     softmax(f / alpha), to pi. Same minimiser; but the expected objective's gradient,
     pi (E_pi[f] - f), is exactly zero once pi is one-hot in float32, and a policy the critic has
-    since overtaken never recovers (measured on navix-empty: entropy 0.0 and actor gradient norm
-    0.0 from 55k steps on, stuck on an action the critic ranked fourth), while the cross-entropy's
-    gradient, pi - softmax(f / alpha), is not.
+    since overtaken never recovers (docs/decisions.md), while the cross-entropy's gradient,
+    pi - softmax(f / alpha), is not.
     Returns (loss, entropy per row).
     """
     logp = jax.nn.log_softmax(logits_pi, -1)

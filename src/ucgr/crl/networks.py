@@ -175,11 +175,11 @@ def gaussian_sample(mean, log_std, key):
     """Reparameterised tanh-Gaussian sample and its log-probability (with the tanh correction)."""
     std = jnp.exp(log_std)
     u = mean + std * jax.random.normal(key, mean.shape)
-    a = jnp.tanh(u)
-    logp = jnp.sum(-0.5 * ((u - mean) / std) ** 2 - log_std - 0.5 * jnp.log(2 * jnp.pi), -1)
-    # log|d tanh(u)/du| = 2 (log 2 - u - softplus(-2u)), numerically stable
-    logp -= jnp.sum(2.0 * (jnp.log(2.0) - u - jax.nn.softplus(-2.0 * u)), -1)
-    return a, logp
+    # log|d tanh(u)/du| = 2 (log 2 - u - softplus(-2u)), numerically stable (Brax's TanhBijector; its
+    # NormalTanhDistribution scales std by a softplus, not this actor's bounded log-std, and importing
+    # Brax loads MuJoCo into every run)
+    log_det = 2.0 * (jnp.log(2.0) - u - jax.nn.softplus(-2.0 * u))
+    return jnp.tanh(u), jnp.sum(jax.scipy.stats.norm.logpdf(u, mean, std) - log_det, -1)
 
 
 class CategoricalActor(nn.Module):

@@ -74,9 +74,8 @@ class TaskSpec:
 
 #: Navix options whose default depends on whether the task's layout is drawn at every reset:
 #: (one fixed map, a new map every episode). The compact input leaves the walls out, which only a
-#: fixed map allows; door flags do not carry across layouts. The drawn-map input was measured: crl,
-#: 3 seeds, navix-doorkey-5x5 random, 87k steps: final success onehot 0.29/0.19/0.20,
-#: onehot+player 0.27/0.20/0.02, scaled 0.02/0.31/0.17 (docs/navix.md, "Layouts").
+#: fixed map allows; door flags do not carry across layouts. The drawn-map input's measurement is in
+#: docs/navix.md, "Layouts".
 NAVIX_LAYOUT_DEFAULTS = {"navix_obs": ("compact", "onehot"), "navix_goal": (NAVIX_GOALS[0], NAVIX_GOALS[1])}
 
 

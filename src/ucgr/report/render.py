@@ -79,7 +79,7 @@ def trajectories_png(task, obs, goals, success, labels, path: Path, title: str =
     draws a layout per episode (``task.layout_of``), one panel per episode over its own layout."""
     import matplotlib.pyplot as plt
 
-    from ucgr.runs.frames import _draw_walls
+    from ucgr.runs.frames import draw_walls
 
     lay, size, N = task.layout, task.cell_size, obs.shape[1]
     own = task.layout_of is not None
@@ -88,7 +88,7 @@ def trajectories_png(task, obs, goals, success, labels, path: Path, title: str =
                                       1.0 + (0.45 if own else 0.7) * lay.height))
     colors = plt.cm.tab10(np.arange(N) % 10)
     gxy = np.asarray(task.goal_xy(np.asarray(goals)))
-    exts = [_draw_walls(ax, task.layout_of(np.asarray(obs[0, n])) if own else lay, size)
+    exts = [draw_walls(ax, task.layout_of(np.asarray(obs[0, n])) if own else lay, size)
             for n, ax in enumerate(axes[0])]
     for n in range(N):
         ax = axes[0, n if own else 0]

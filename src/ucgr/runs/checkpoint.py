@@ -52,7 +52,7 @@ class WriteError(OSError):
         self.path, self.need, self.folder = Path(path), int(need), Path(path).parent
 
 
-def _name(evals: int, chunks: int) -> str:
+def checkpoint_name(evals: int, chunks: int) -> str:
     return f"{_PREFIX}{evals:05d}_{chunks:03d}.npz"
 
 
@@ -222,7 +222,7 @@ def save(ckdir: Path, carry, evals: int, chunks: int, keep: int) -> Path:
     ckdir = Path(ckdir)
     ckdir.mkdir(parents=True, exist_ok=True)
     remove_partial(ckdir)
-    path = ckdir / _name(evals, chunks)
+    path = ckdir / checkpoint_name(evals, chunks)
     entries, need = encode(carry)
     tmp = ckdir / (path.name + ".tmp")
     free = shutil.disk_usage(ckdir).free

@@ -198,7 +198,7 @@ class RunFolder:
             self.writing = Write("summary.json")
             (self.path / "summary.json").write_text(json.dumps(final, indent=2) + "\n")
         if state is not None:
-            self.writing = Write(f"checkpoint {ckpt._name(evaluation, 0)}", self.ckdir)
+            self.writing = Write(f"checkpoint {ckpt.checkpoint_name(evaluation, 0)}", self.ckdir)
             ckpt.save(self.ckdir, state, evaluation, 0, self.keep)
         frame = None
         if trainer.task.layout is not None:

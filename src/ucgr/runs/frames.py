@@ -17,7 +17,8 @@ _SCORE_LABEL = {"ucgr": "MinLSE S(g) (low = chosen)", "mega": "KDE log-density (
                 "crl": "-log density of the desired goals", "achieved": "none (uniform over achieved goals)"}
 
 
-def _draw_walls(ax, layout, size):
+def draw_walls(ax, layout, size):
+    """The layout's walls on ``ax`` (cells ``size`` wide); returns the image's extent."""
     walls = np.asarray(layout.walls, float)
     h, w = walls.shape
     # Cell (i, j) is centred at (i*size, j*size); x (= i) runs down, y (= j) runs right, as in the text grid.
@@ -46,7 +47,7 @@ def curriculum_frame(trainer, picture: dict, path: Path, index: int):
         s = np.where(np.isfinite(s), s, np.nan)
         im = ax.imshow(s, cmap="viridis_r", extent=ext, interpolation="bilinear", zorder=1)
         fig.colorbar(im, ax=ax, fraction=0.04, pad=0.02).set_label(_SCORE_LABEL.get(cfg.method, "score"), fontsize=7)
-    _draw_walls(ax, lay, size)
+    draw_walls(ax, lay, size)
     xy = lambda g: np.asarray(task.goal_xy(np.asarray(g)))
     ach = xy(picture["achieved"])
     ax.scatter(ach[:, 1], ach[:, 0], s=2, c="white", alpha=0.35, lw=0, zorder=3, label="achieved")

@@ -120,7 +120,7 @@ def _cases(cfg: Config, rounds: int, seeds: Sequence[int], parts: bool):
         cost = one.lower(carry.learner, carry.buffer, carry.key).compile().cost_analysis()
         cost = cost[0] if isinstance(cost, (list, tuple)) else cost
         cases[-2].flops = float((cost or {}).get("flops", float("nan")))
-        cases.append(_matmul_case(cfg.method, cfg.batch_size, tr.learner._obs_in(jnp.zeros((1, tr.task.obs_dim))).shape[-1],
+        cases.append(_matmul_case(cfg.method, cfg.batch_size, tr.learner.obs_in(jnp.zeros((1, tr.task.obs_dim))).shape[-1],
                                   cfg.hidden, rounds * cfg.updates_per_round))
     for n in seeds:
         c = state if n == 1 else jax.block_until_ready(

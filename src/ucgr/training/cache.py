@@ -49,11 +49,9 @@ def enable_compilation_cache() -> Path | None:
     return path
 
 
-# XLA's CPU fusion emitters (its newer, MLIR-based code generator) took over twice as long to compile
-# as the older emitters here: a smoke cell's three programs 5.9 s against 2.4 s (pointmaze-u, ucgr),
-# 9.8 s against 4.3 s (navix-keycorridor-s3r2), with optimisations off either way. But the programs
-# they make trained 13 to 16% faster (`ucgr bench`, ucgr on pointmaze-u and on KeyCorridor S3R2 with
-# 32 envs: 3,184 against 2,748 steps/s), so only quick compiles turn them off.
+# XLA's CPU fusion emitters (its newer, MLIR-based code generator) compile about twice as slowly as
+# the older emitters, but the programs they make train faster (docs/decisions.md, "Quick compiles"),
+# so only quick compiles turn them off.
 FAST_COMPILE_XLA_FLAGS = ("--xla_cpu_use_fusion_emitters=false",)
 
 
