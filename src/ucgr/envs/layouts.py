@@ -32,7 +32,10 @@ class LayoutError(ValueError):
     """A malformed layout; the message is one line naming the problem."""
 
 
-def _bfs(walls: np.ndarray, start: Cell) -> np.ndarray:
+def bfs_distances(walls: np.ndarray, start: Cell) -> np.ndarray:
+    """(h, w) int64: the shortest 4-connected path length from ``start`` to every cell through
+    non-wall cells (``walls`` (h, w) bool); -1 at the other walls and at cells that cannot be
+    reached (the start is 0 whatever it holds)."""
     h, w = walls.shape
     dist = np.full((h, w), -1, dtype=np.int64)
     si, sj = start
@@ -153,7 +156,7 @@ class Layout:
 
     @cached_property
     def _dist(self) -> np.ndarray:
-        return _bfs(self.walls, self.start)
+        return bfs_distances(self.walls, self.start)
 
     def bfs_distance(self) -> np.ndarray:
         """(height, width) int: shortest 4-connected path length from ``R``; -1 at walls and at
