@@ -13,7 +13,7 @@ pytest.importorskip("navix")
 from ucgr import envs  # noqa: E402
 from ucgr.config import Config  # noqa: E402
 from ucgr.errors import ConfigError
-from ucgr.envs.navix.build import _build, replay, solution  # noqa: E402
+from ucgr.envs.navix.build import build_task, replay, solution  # noqa: E402
 from ucgr.envs.navix.features import onehot_features  # noqa: E402
 from ucgr.envs.navix.registry import (CHANNEL_MAX, MAIN_TASKS, TAG_DOOR, TAG_GOAL, TAG_KEY, TAG_PLAYER,  # noqa: E402
                                       TAG_WALL, default_episode_length, navix_id)
@@ -75,7 +75,7 @@ def test_task_facts(tasks):
         assert t.discrete and t.action_dim == 7
         lay = t.layout
         assert t.obs_dim == lay.height * lay.width * 3
-        assert t.goal_dim == (t.obs_dim if space == "full" else 5 + max(1, len(_build(name, 0).door_cells)))
+        assert t.goal_dim == (t.obs_dim if space == "full" else 5 + max(1, len(build_task(name, 0).door_cells)))
         for s in ("easy", "hard"):
             g = t.eval_goals[s]
             assert g.shape == (1, t.goal_dim) and g.dtype == np.float32
@@ -122,7 +122,7 @@ def test_keycorridor_reset_hand_checked(tasks):
         "#######" "#.DPDB#" "#D#.###" "#KD.D.#" "#######")
     assert tuple(sym[1, 4]) == (TAG_DOOR, 2, 2)                # the ball room's door: locked
     assert sym[1, 2, 2] == 1 and sym[3, 2, 2] == 1                # other doors: closed
-    assert _build("navix-keycorridor-s3r2", 0).door_cells == ((1, 2), (1, 4), (2, 1), (3, 2), (3, 4))
+    assert build_task("navix-keycorridor-s3r2", 0).door_cells == ((1, 2), (1, 4), (2, 1), (3, 2), (3, 4))
     np.testing.assert_array_equal(np.asarray(t.goal_of(s.obs)), [1, 3, 1, 0, 0, 0, 0, 0, 0, 0])
     # eval goal: ball held in the ball room's doorway, doors opened on the scripted way
     np.testing.assert_array_equal(t.eval_goals["easy"][0], [1, 4, 0, 0, 1, 1, 1, 1, 0, 0])
@@ -360,7 +360,7 @@ def test_navix_goal_without_doors_keeps_cell_and_held_and_success_along_the_solu
     name = "navix-keycorridor-s3r3"
     with_doors = envs.make(name, navix_layouts=FIXED)
     without = envs.make(name, navix_goal="cell+held", navix_layouts=FIXED)
-    assert with_doors.goal_dim == 5 + len(_build(name, 0).door_cells) and without.goal_dim == 5
+    assert with_doors.goal_dim == 5 + len(build_task(name, 0).door_cells) and without.goal_dim == 5
     np.testing.assert_array_equal(without.eval_goals["easy"], with_doors.eval_goals["easy"][:, :5])
     obs, _, _ = replay(name, solution(name))    # every observation of the scripted solution
     full_goals = jax.vmap(with_doors.goal_of)(obs)

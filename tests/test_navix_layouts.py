@@ -14,11 +14,12 @@ pytest.importorskip("navix")
 
 from ucgr import cli, envs  # noqa: E402
 from ucgr.config import Config, resolve, validate  # noqa: E402
-from ucgr.envs.navix.draws import solve_draws  # noqa: E402
 from ucgr.envs.navix.registry import CHANNEL_MAX, MAIN_TASKS, TAG_WALL, TOGGLE  # noqa: E402
 from ucgr.envs.spec import NAVIX_LAYOUT_DEFAULTS  # noqa: E402
 from ucgr.errors import ConfigError  # noqa: E402
 from ucgr.training import evaluate as evaluation  # noqa: E402
+
+from navix_helpers import solve_draws  # noqa: E402
 
 KEYS = jax.random.split(jax.random.PRNGKey(7), 256)
 HELD = {"empty": [1, 0, 0], "fourrooms": [1, 0, 0], "doorkey": [0, 1, 0], "keycorridor": [0, 0, 1]}

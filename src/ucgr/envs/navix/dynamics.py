@@ -22,17 +22,19 @@ class NavixState(NamedTuple):
     obs: jax.Array   # (H * W * 3,) float32
 
 
-def _import_navix():
-    import navix  # noqa: F401  (slow to import: only when a Navix task is built)
+def import_navix():
+    """The navix package, imported on first use (it is slow to import: only when a Navix task is built)."""
+    import navix  # noqa: F401
 
     return navix
 
 
-def _positions(entity) -> np.ndarray:
+def positions(entity) -> np.ndarray:
+    """(n, 2) numpy (row, col) of each of an entity's instances."""
     return np.asarray(entity.position).reshape(-1, 2)
 
 
-def _symbol_grid(nstate, H, W):
+def symbol_grid(nstate, H, W):
     """(H, W, 3) uint8 symbolic grid: Navix's, with the player on top and the parking corner a wall."""
     import navix as nx
 
@@ -45,12 +47,13 @@ def _symbol_grid(nstate, H, W):
     return sym
 
 
-def _observe(nstate, H, W):
-    sym = _symbol_grid(nstate, H, W).astype(jnp.float32)
+def observe(nstate, H, W):
+    """The observation (H * W * 3,) float32: :func:`symbol_grid` scaled by ``CHANNEL_MAX``."""
+    sym = symbol_grid(nstate, H, W).astype(jnp.float32)
     return (sym / jnp.asarray(CHANNEL_MAX)).reshape(-1)
 
 
-def _fix_initial(ts):
+def fix_initial(ts):
     """Clear events; KeyCorridor: floor under the doors, ``open=2`` door closed and locked (docs/navix.md)."""
     from navix.states import EventsManager
 
@@ -65,12 +68,14 @@ def _fix_initial(ts):
     return ts.replace(state=s.replace(grid=grid, entities=ents, events=EventsManager()))
 
 
-def _cast_like(tree, ref):
+def cast_like(tree, ref):
+    """``tree`` with each leaf cast to the dtype of ``ref``'s (a Timestep kept to one pytree type)."""
     return jax.tree.map(lambda x, r: jnp.asarray(x, r.dtype), tree, ref)
 
 
-def _make_step(env, ref_ts, H, W, ball_name: Optional[str], has_key: bool):
-    """Our step: one-hand pickup, our drop and ball pickup, then Navix's transition without reset."""
+def make_step(env, ref_ts, H, W, ball_name: Optional[str], has_key: bool):
+    """Our step, ``step(NavixState, action) -> (NavixState, False)``: one-hand pickup, our drop and
+    ball pickup, then Navix's transition without reset."""
     from navix.components import DISCARD_PILE_COORDS
     from navix.grid import positions_equal, translate
     from navix.states import EventsManager
@@ -117,8 +122,7 @@ def _make_step(env, ref_ts, H, W, ball_name: Optional[str], has_key: bool):
             s = pre(s, a)
         ts2 = env._step(ts.replace(state=s), nav_a)        # transition, no auto-reset
         ts2 = ts2.replace(step_type=jnp.zeros((), jnp.int32), action=a)
-        ts2 = _cast_like(ts2, ref_ts)
-        return NavixState(ts2, _observe(ts2.state, H, W)), jnp.asarray(False)
+        ts2 = cast_like(ts2, ref_ts)
+        return NavixState(ts2, observe(ts2.state, H, W)), jnp.asarray(False)
 
     return step
-

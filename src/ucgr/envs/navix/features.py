@@ -12,46 +12,52 @@ import jax.numpy as jnp
 import numpy as np
 
 from ucgr.envs.navix.registry import (CHANNEL_MAX, TAG_BALL, TAG_DOOR, TAG_FLOOR, TAG_GOAL, TAG_KEY,
-                                      TAG_PLAYER, TAG_WALL)
+                                      TAG_PLAYER, TAG_WALL, Substate)
 from ucgr.envs.spec import NAVIX_OBS
 
-def _decoder(b, drawn: bool = False):
-    """obs (..., H*W*3) -> substate goal (..., 5 + n_doors), for the built layout ``b``
-    (``build._Built``: its H, W and door cells).
+
+def cell_codes(obs, H: int, W: int, xp=jnp):
+    """The integer tag, colour and state of every cell, ``(..., H * W, 3)`` int32, from the scaled
+    observation ``(..., H * W * 3)`` (the inverse of ``dynamics.observe``). ``xp=np`` reads it on the
+    host, in numpy."""
+    g = xp.round(xp.asarray(obs, xp.float32).reshape(obs.shape[:-1] + (H * W, 3)) * CHANNEL_MAX)
+    return g.astype(xp.int32)
+
+
+def substate_decoder(built, drawn: bool = False):
+    """obs (..., H*W*3) -> substate goal (..., 5 + n_doors), fields as ``registry.Substate`` names
+    them, for the built task ``built`` (a ``build.BuiltTask``: its H, W, objects and door cells).
 
     The door flags: each door's open flag at the fixed draw's cells, in row-major order; with
     ``drawn`` (a new layout every episode, doors elsewhere in each) the number of open doors as a
     thermometer, flag i set when more than i doors are open, which means the same in every layout.
     A door the grid does not show is under the player, so open (the task's door count is fixed)."""
-    H, W = b.H, b.W
-    doors = b.door_cells
+    H, W = built.H, built.W
+    doors = built.door_cells
 
     def decode(obs):
         obs = jnp.asarray(obs, jnp.float32)
         lead = obs.shape[:-1]
-        g = obs[..., : H * W * 3].reshape(lead + (H, W, 3))
-        tag = jnp.round(g[..., 0] * CHANNEL_MAX[0])
-        state = jnp.round(g[..., 2] * CHANNEL_MAX[2])
-        is_p = (tag == TAG_PLAYER).reshape(lead + (H * W,))
-        idx = jnp.argmax(is_p, axis=-1)
+        codes = cell_codes(obs[..., : H * W * 3], H, W)
+        tag, state = codes[..., 0], codes[..., 2]           # (..., H * W)
+        idx = jnp.argmax(tag == TAG_PLAYER, axis=-1)
         pos = jnp.stack([idx // W, idx % W], axis=-1).astype(jnp.float32)
-        flat_tag = tag.reshape(lead + (H * W,))
-        key = (jnp.asarray(b.has_key) & ~jnp.any(flat_tag == TAG_KEY, axis=-1))
-        ball = (jnp.asarray(b.has_ball) & ~jnp.any(flat_tag == TAG_BALL, axis=-1))
+        key = (jnp.asarray(built.has_key) & ~jnp.any(tag == TAG_KEY, axis=-1))
+        ball = (jnp.asarray(built.has_ball) & ~jnp.any(tag == TAG_BALL, axis=-1))
         key, ball = key.astype(jnp.float32), ball.astype(jnp.float32)
-        carry = jnp.stack([1.0 - key - ball, key, ball], axis=-1)
+        held = jnp.stack([1.0 - key - ball, key, ball], axis=-1)
         if doors and drawn:
-            shown = jnp.sum(flat_tag == TAG_DOOR, axis=-1)
-            is_open = (flat_tag == TAG_DOOR) & (state.reshape(lead + (H * W,)) == 0)
+            shown = jnp.sum(tag == TAG_DOOR, axis=-1)
+            is_open = (tag == TAG_DOOR) & (state == 0)
             n_open = jnp.sum(is_open, axis=-1) + len(doors) - shown
             door_v = (n_open[..., None] > jnp.arange(len(doors))).astype(jnp.float32)
         elif doors:
-            opened = [((tag[..., r, c] == TAG_PLAYER) | ((tag[..., r, c] == TAG_DOOR) & (state[..., r, c] == 0)))
-                      for r, c in doors]
+            cells = [r * W + c for r, c in doors]
+            opened = [(tag[..., i] == TAG_PLAYER) | ((tag[..., i] == TAG_DOOR) & (state[..., i] == 0)) for i in cells]
             door_v = jnp.stack(opened, axis=-1).astype(jnp.float32)
         else:
             door_v = jnp.zeros(lead + (1,), jnp.float32)
-        return jnp.concatenate([pos, carry, door_v], axis=-1)
+        return jnp.concatenate([pos, held, door_v], axis=-1)
 
     return decode
 
@@ -68,23 +74,17 @@ def cell_onehot_goal(H: int, W: int, keep_raw: bool = False):
     cell have its own embedding, as the compact observation gives the player's cell."""
     def code(g):
         g = jnp.asarray(g, jnp.float32)
-        cell = jnp.round(g[..., :2]).astype(jnp.int32)
-        parts = [jax.nn.one_hot(cell[..., 0], H), jax.nn.one_hot(cell[..., 1], W), g[..., 2:]]
-        return jnp.concatenate(parts + ([g[..., :2]] if keep_raw else []), -1)
+        cell = jnp.round(g[..., Substate.CELL]).astype(jnp.int32)
+        parts = [jax.nn.one_hot(cell[..., 0], H), jax.nn.one_hot(cell[..., 1], W), g[..., Substate.CELL.stop:]]
+        return jnp.concatenate(parts + ([g[..., Substate.CELL]] if keep_raw else []), -1)
     return code
-
-
-def _cell_codes(obs, H: int, W: int):
-    """The integer tag, colour and state of every cell, ``(..., H * W, 3)``, from the scaled grid."""
-    g = jnp.round(jnp.asarray(obs, jnp.float32).reshape(obs.shape[:-1] + (H * W, 3)) * CHANNEL_MAX)
-    return g.astype(jnp.int32)
 
 
 def onehot_features(obs, H: int, W: int):
     """The networks' view of a symbolic grid (``navix_obs="onehot"``): per cell, one-hot entity tag
     (0-10), colour (0-5) and state (0-3), flattened. A direction or a door state is then its own
     input unit instead of a fraction in one channel, which an MLP otherwise has to decode per cell."""
-    g = _cell_codes(obs, H, W)
+    g = cell_codes(obs, H, W)
     parts = [jax.nn.one_hot(g[..., i], int(CHANNEL_MAX[i]) + 1) for i in range(3)]
     return jnp.concatenate(parts, axis=-1).reshape(obs.shape[:-1] + (-1,))
 
@@ -93,30 +93,30 @@ def player_features(obs, H: int, W: int):
     """The player's row, column and direction, each one-hot (``H + W + 4`` units), decoded from the
     grid. In the grid coding the direction is a unit of the player's own cell, so a network has to
     learn what "facing south" means separately in every cell; here it is one unit everywhere."""
-    g = _cell_codes(obs, H, W)
+    g = cell_codes(obs, H, W)
     cell = jnp.argmax(g[..., 0] == TAG_PLAYER, axis=-1)
     direction = jnp.take_along_axis(g[..., 2], cell[..., None], axis=-1)[..., 0]
     return jnp.concatenate([jax.nn.one_hot(cell // W, H), jax.nn.one_hot(cell % W, W),
                             jax.nn.one_hot(direction, 4)], axis=-1)
 
 
-def compact_features(obs, b):
+def compact_features(obs, built):
     """What changes in a task's one fixed layout, one-hot (``navix_obs="compact"``): the player's
     row, column and direction, what it holds, the key's and the ball's row and column (zeros while
     held; only where the task has them) and each door's state (open, closed, locked; a player in
     the doorway counts as open). 23 units on Empty 8x8 and 45 on FourRooms instead of the grid's
     1,344 and 7,581: the walls, the same in every state, are left out."""
-    H, W = b.H, b.W
-    g = _cell_codes(obs, H, W)
+    H, W = built.H, built.W
+    g = cell_codes(obs, H, W)
     tag, state = g[..., 0], g[..., 2]
-    parts = [player_features(obs, H, W), jax.nn.one_hot(_decoder(b)(obs)[..., 2:5].argmax(-1), 3)]
-    for present, t in ((b.has_key, TAG_KEY), (b.has_ball, TAG_BALL)):
+    parts = [player_features(obs, H, W), jax.nn.one_hot(substate_decoder(built)(obs)[..., Substate.HELD].argmax(-1), 3)]
+    for present, t in ((built.has_key, TAG_KEY), (built.has_ball, TAG_BALL)):
         if present:
             here = tag == t
             cell = jnp.argmax(here, axis=-1)
             on = jnp.any(here, axis=-1, keepdims=True).astype(jnp.float32)
             parts += [jax.nn.one_hot(cell // W, H) * on, jax.nn.one_hot(cell % W, W) * on]
-    for r, c in b.door_cells:
+    for r, c in built.door_cells:
         i = r * W + c
         parts.append(jax.nn.one_hot(jnp.where(tag[..., i] == TAG_PLAYER, 0, state[..., i]), 3))
     return jnp.concatenate(parts, axis=-1)
@@ -125,7 +125,7 @@ def compact_features(obs, b):
 def ascii_grid(obs, H: int, W: int) -> str:
     """A text picture of an observation (debugging): # wall, . floor, D/d door closed/open, K key,
     B ball, G goal, P player."""
-    g = np.round(np.asarray(obs, np.float32).reshape(H, W, 3) * CHANNEL_MAX).astype(int)
+    g = cell_codes(np.asarray(obs), H, W, np).reshape(H, W, 3)
     ch = {TAG_FLOOR: ".", TAG_WALL: "#", TAG_KEY: "K", TAG_BALL: "B", TAG_GOAL: "G", TAG_PLAYER: "P"}
     out = []
     for r in range(H):

@@ -16,7 +16,7 @@ from ucgr.envs.navix.registry import DIRS, DROP, FORWARD, LEFT, PICKUP, RIGHT, T
 
 
 @dataclass
-class _World:
+class PlannerWorld:
     """Abstract copy of the map for planning, mirroring ``step``'s rules."""
 
     wall: np.ndarray
@@ -122,7 +122,7 @@ class _World:
             self.apply(a)
 
 
-def _plan(world: _World, family: str) -> list:
+def plan_solution(world: PlannerWorld, family: str) -> list:
     """The scripted solution (see docs/navix.md); returns the action list."""
     locked = [c for c, d in world.doors.items() if d[0] and d[2] == world.key_id]
     if family in ("doorkey", "keycorridor"):

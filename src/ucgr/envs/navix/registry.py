@@ -27,6 +27,20 @@ EMPTY_POCKET = -1
 BALL_POCKET = 100                                       # our pocket id for a held ball
 
 
+class Substate:
+    """Where each field of a ``substate`` goal stands (``features.substate_decoder`` writes them):
+    ``goal[..., Substate.CELL]`` is the player's (row, col), ``HELD`` what it holds one-hot
+    (nothing, key, ball; ``KEY`` and ``BALL`` the last two flags), ``DOORS`` the door flags, which
+    ``goal_fields="cell+held"`` leaves out (the goal is then ``BASE_DIM`` numbers)."""
+
+    CELL = slice(0, 2)
+    HELD = slice(2, 5)
+    KEY = 3
+    BALL = 4
+    DOORS = slice(5, None)
+    BASE_DIM = 5
+
+
 # ucgr name -> (navix id, episode length, description)
 _SPECS: dict = {}
 for _n in (5, 6, 8, 16):
@@ -58,25 +72,26 @@ def names() -> list:
 
 
 def navix_id(name: str) -> str:
-    return _spec(name)[0]
+    return lookup(name)[0]
 
 
 def default_episode_length(name: str) -> int:
-    return int(_spec(name)[1])
+    return int(lookup(name)[1])
 
 
 def description(name: str) -> str:
-    return _spec(name)[2]
+    return lookup(name)[2]
 
 
 def family(name: str) -> str:
     """'empty', 'fourrooms', 'doorkey' or 'keycorridor'. Empty is one fixed map in Navix; the others'
     resets draw a layout."""
-    _spec(name)
+    lookup(name)
     return re.match(r"navix-(empty|fourrooms|doorkey|keycorridor)", name).group(1)
 
 
-def _spec(name):
+def lookup(name: str) -> tuple:
+    """(Navix id, episode length, description) of the task ``name``; ValueError if it is unknown."""
     if name not in _SPECS:
         raise ValueError(f"unknown Navix task {name!r}; known: {', '.join(_SPECS)}")
     return _SPECS[name]

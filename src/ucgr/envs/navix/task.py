@@ -9,7 +9,7 @@ described in docs/navix.md.
 
 from __future__ import annotations
 
-from typing import Optional
+from typing import Callable, NamedTuple, Optional
 
 import jax
 import jax.numpy as jnp
@@ -17,12 +17,12 @@ import numpy as np
 
 from ucgr.envs.base import Task
 from ucgr.envs.navix import draws
-from ucgr.envs.navix.build import _build
+from ucgr.envs.navix.build import BuiltTask, build_task
 from ucgr.envs.navix.dynamics import NavixState
-from ucgr.envs.navix.features import (OBS_CODINGS, _decoder, cell_onehot_goal, compact_features,
-                                      onehot_features, player_features)
+from ucgr.envs.navix.features import (OBS_CODINGS, cell_codes, cell_onehot_goal, compact_features, onehot_features,
+                                      player_features, substate_decoder)
 from ucgr.envs.navix.registry import (CHANNEL_MAX, GOAL_SPACES, NAVIX_GOAL_INPUTS, NAVIX_GOALS, NAVIX_LAYOUTS,
-                                      NUM_ACTIONS, _spec, default_episode_length, family, navix_id)
+                                      NUM_ACTIONS, Substate, default_episode_length, family, lookup, navix_id)
 from ucgr.envs.spec import NAVIX_LAYOUT_DEFAULTS
 
 
@@ -46,6 +46,50 @@ def make_navix(name: str, goal: str = "substate", *, layout_seed: int = 0,
     one-hot, as the compact input codes the player's) or ``"onehot+raw"`` (both). ``obs_coding`` and
     ``goal_fields`` None: their default for these layouts (``spec.NAVIX_LAYOUT_DEFAULTS``).
     """
+    drawn, obs_coding, goal_fields, episode_length = _resolve_options(
+        name, goal, layouts, obs_coding, goal_fields, goal_input, episode_length)
+    built = build_task(name, int(layout_seed))
+    H, W = built.H, built.W
+    decode = substate_decoder(built, drawn)
+    space = _substate_space(built, decode, goal_fields) if goal == "substate" else _full_space(built, decode)
+    episode_goal, solved = _evaluation_goal(built, space.goal_of, drawn)
+    eval_set = solved[None].astype(np.float32)
+    features = _obs_features(built, obs_coding)
+    return Task(
+        name=name,
+        goal_space=goal,
+        obs_dim=H * W * 3,
+        goal_dim=space.goal_dim,
+        action_dim=NUM_ACTIONS,
+        discrete=True,
+        episode_length=episode_length,
+        reset=draws.make_reset(built) if drawn else _fixed_reset(built),
+        step=built.step,
+        goal_of=space.goal_of,
+        success=space.success,
+        distance=space.distance,
+        goal_xy=space.goal_xy,
+        eval_goals={"easy": eval_set, "hard": eval_set},
+        full_distance=space.full_distance,
+        layout=built.layout,
+        cell_size=1.0,
+        start_xy=np.asarray(built.start, np.float32),
+        xy_to_goal=space.xy_to_goal,
+        obs_features=features,
+        goal_features=features if goal == "full" else (
+            None if goal_input == "raw" else cell_onehot_goal(H, W, keep_raw=goal_input == "onehot+raw")),
+        obs_levels=np.tile(CHANNEL_MAX, H * W),
+        goal_levels=np.tile(CHANNEL_MAX, H * W) if goal == "full" else None,
+        notes=_notes(name, built, drawn, layout_seed),
+        episode_goal=episode_goal,
+        reachable=draws.reachable(built, (lambda g: g) if goal == "substate" else decode) if drawn else None,
+        layout_of=draws.layout_of(built) if drawn else None,
+    )
+
+
+def _resolve_options(name, goal, layouts, obs_coding, goal_fields, goal_input, episode_length) -> tuple:
+    """Checks :func:`make_navix`'s options and fills in their defaults: (whether layouts are drawn,
+    obs_coding, goal_fields, episode_length)."""
     if layouts not in NAVIX_LAYOUTS:
         raise ValueError(f"layouts must be one of {NAVIX_LAYOUTS}, got {layouts!r}")
     drawn = layouts == "random" and family(name) != "empty"
@@ -62,133 +106,131 @@ def make_navix(name: str, goal: str = "substate", *, layout_seed: int = 0,
         raise ValueError(f"goal_fields must be one of {NAVIX_GOALS}, got {goal_fields!r}")
     if goal_input not in NAVIX_GOAL_INPUTS:
         raise ValueError(f"goal_input must be one of {NAVIX_GOAL_INPUTS}, got {goal_input!r}")
-    _spec(name)
+    lookup(name)
     if episode_length is None:
         episode_length = default_episode_length(name)
     episode_length = int(episode_length)
     if episode_length <= 0:
         raise ValueError(f"episode_length must be positive, got {episode_length}")
-    b = _build(name, int(layout_seed))
-    H, W = b.H, b.W
-    obs_dim = H * W * 3
-    decode = _decoder(b, drawn)
-    init_ts, init_obs = b.init_ts, b.init_obs
+    return drawn, obs_coding, goal_fields, episode_length
 
-    def fixed_reset(key):
-        del key  # one fixed layout and start (docs/navix.md)
+
+def _fixed_reset(built: BuiltTask):
+    """reset(key) -> the draw's initial state, whatever the key (one fixed layout and start, docs/navix.md)."""
+    init_ts, init_obs = built.init_ts, built.init_obs
+
+    def reset(key):
+        del key
         return NavixState(jax.tree.map(jnp.asarray, init_ts), jnp.asarray(init_obs))
 
-    reset = draws.make_reset(b) if drawn else fixed_reset
+    return reset
 
-    def rule(a, g):
-        """success between two substate vectors."""
-        same_cell = jnp.all(jnp.round(a[..., :2]) == jnp.round(g[..., :2]), axis=-1)
-        g_key, g_ball = g[..., 3] > 0.5, g[..., 4] > 0.5
-        a_key, a_ball = a[..., 3] > 0.5, a[..., 4] > 0.5
-        return jnp.where(g_ball, a_ball, same_cell & (~g_key | a_key))
 
-    def manhattan(a, g):
-        return jnp.sum(jnp.abs(a[..., :2] - g[..., :2]), axis=-1)
+def _success_rule(a, g):
+    """Success between two substate vectors: the goal holds the ball and so does ``a``, or ``a`` is on
+    the goal's cell, holding the key where the goal does."""
+    same_cell = jnp.all(jnp.round(a[..., Substate.CELL]) == jnp.round(g[..., Substate.CELL]), axis=-1)
+    g_key, g_ball = g[..., Substate.KEY] > 0.5, g[..., Substate.BALL] > 0.5
+    a_key, a_ball = a[..., Substate.KEY] > 0.5, a[..., Substate.BALL] > 0.5
+    return jnp.where(g_ball, a_ball, same_cell & (~g_key | a_key))
 
-    if goal == "substate":
-        # The door flags make every combination of open doors a goal of its own; without them a
-        # goal is a cell and what is held, the two things success compares.
-        goal_dim = 5 + max(1, len(b.door_cells)) if goal_fields == "cell+held+doors" else 5
 
-        def goal_of(obs):
-            return decode(obs)[..., :goal_dim]
+def _manhattan(a, g):
+    """Distance in cells between the cells of two substate vectors."""
+    return jnp.sum(jnp.abs(a[..., Substate.CELL] - g[..., Substate.CELL]), axis=-1)
 
-        def success(obs, g):
-            return rule(decode(obs), g)
 
-        def distance(obs, g):
-            return manhattan(decode(obs), g)
+class _GoalSpace(NamedTuple):
+    """The goal space's part of the Task (``Task`` documents each function)."""
 
-        def goal_xy(g):
-            return jnp.asarray(g, jnp.float32)[..., :2]
+    goal_dim: int
+    goal_of: Callable
+    success: Callable
+    distance: Callable
+    goal_xy: Callable
+    xy_to_goal: Optional[Callable]
+    full_distance: Optional[Callable]
 
-        base = np.asarray(jax.jit(decode)(init_obs))
 
-        def xy_to_goal(xy):
-            xy = jnp.asarray(xy, jnp.float32)[..., :2]
-            rest = jnp.broadcast_to(jnp.asarray(base[2:goal_dim]), xy.shape[:-1] + base[2:goal_dim].shape)
-            return jnp.concatenate([xy, rest], axis=-1)
+def _substate_space(built: BuiltTask, decode, goal_fields: str) -> _GoalSpace:
+    """Goals are decoded substates (``registry.Substate``), with or without the door flags."""
+    # The door flags make every combination of open doors a goal of its own; without them a
+    # goal is a cell and what is held, the two things success compares.
+    goal_dim = Substate.BASE_DIM + (max(1, len(built.door_cells)) if goal_fields == "cell+held+doors" else 0)
 
-        full_distance = None
-        solved = np.asarray(jax.jit(goal_of)(b.solved_obs), np.float32)
-    else:
-        goal_dim = obs_dim
+    def goal_of(obs):
+        return decode(obs)[..., :goal_dim]
 
-        def goal_of(obs):
-            return jnp.asarray(obs, jnp.float32)
+    def success(obs, g):
+        return _success_rule(decode(obs), g)
 
-        def success(obs, g):
-            return rule(decode(obs), decode(g))
+    def distance(obs, g):
+        return _manhattan(decode(obs), g)
 
-        def distance(obs, g):
-            return manhattan(decode(obs), decode(g))
+    def goal_xy(g):
+        return jnp.asarray(g, jnp.float32)[..., Substate.CELL]
 
-        def goal_xy(g):
-            return decode(g)[..., :2]
+    rest = np.asarray(jax.jit(decode)(built.init_obs))[Substate.CELL.stop:goal_dim]   # the start's, after the cell
 
-        def full_distance(obs, g):
-            sa = jnp.round(jnp.asarray(obs, jnp.float32).reshape(obs.shape[:-1] + (H * W, 3)) * CHANNEL_MAX)
-            sg = jnp.round(jnp.asarray(g, jnp.float32).reshape(g.shape[:-1] + (H * W, 3)) * CHANNEL_MAX)
-            return jnp.sum(jnp.any(sa != sg, axis=-1), axis=-1).astype(jnp.float32)
+    def xy_to_goal(xy):
+        xy = jnp.asarray(xy, jnp.float32)[..., :2]
+        return jnp.concatenate([xy, jnp.broadcast_to(jnp.asarray(rest), xy.shape[:-1] + rest.shape)], axis=-1)
 
-        xy_to_goal = None
-        solved = np.asarray(b.solved_obs, np.float32)
+    return _GoalSpace(goal_dim, goal_of, success, distance, goal_xy, xy_to_goal=xy_to_goal, full_distance=None)
 
-    if drawn:   # the evaluation goal of each episode, read from its start; eval_goals: that of this draw
-        view = draws.solved_view(b)
 
-        def episode_goal(state):
-            return goal_of(view(state.obs))
+def _full_space(built: BuiltTask, decode) -> _GoalSpace:
+    """Goals are whole observations; success and distance compare their decoded substates."""
+    H, W = built.H, built.W
 
-        solved = np.asarray(jax.jit(goal_of)(jax.jit(view)(init_obs)), np.float32)
-    else:
-        episode_goal = None
-    eval_set = solved[None].astype(np.float32)
+    def goal_of(obs):
+        return jnp.asarray(obs, jnp.float32)
+
+    def success(obs, g):
+        return _success_rule(decode(obs), decode(g))
+
+    def distance(obs, g):
+        return _manhattan(decode(obs), decode(g))
+
+    def goal_xy(g):
+        return decode(g)[..., Substate.CELL]
+
+    def full_distance(obs, g):
+        """The number of cells whose symbol differs."""
+        return jnp.sum(jnp.any(cell_codes(obs, H, W) != cell_codes(g, H, W), axis=-1), axis=-1).astype(jnp.float32)
+
+    return _GoalSpace(H * W * 3, goal_of, success, distance, goal_xy, xy_to_goal=None, full_distance=full_distance)
+
+
+def _evaluation_goal(built: BuiltTask, goal_of, drawn: bool) -> tuple:
+    """(``Task.episode_goal``, the evaluation goal of the draw of ``layout_seed``). Where layouts are
+    drawn, each episode's goal is read from its start (``draws.solved_view``); on one fixed draw there
+    is no episode goal and the evaluation goal is that of the scripted solution's end state."""
+    if not drawn:
+        return None, np.asarray(jax.jit(goal_of)(built.solved_obs), np.float32)
+    view = draws.solved_view(built)
+
+    def episode_goal(state):
+        return goal_of(view(state.obs))
+
+    return episode_goal, np.asarray(jax.jit(goal_of)(jax.jit(view)(built.init_obs)), np.float32)
+
+
+def _obs_features(built: BuiltTask, obs_coding: str):
+    """The networks' input coding of an observation (None: the observation itself)."""
+    H, W = built.H, built.W
     if obs_coding == "onehot":
-        features = lambda x: onehot_features(x, H, W)
-    elif obs_coding == "onehot+player":
-        features = lambda x: jnp.concatenate([onehot_features(x, H, W), player_features(x, H, W)], -1)
-    elif obs_coding == "compact":
-        features = lambda x: compact_features(x, b)
-    else:
-        features = None
-    return Task(
-        name=name,
-        goal_space=goal,
-        obs_dim=obs_dim,
-        goal_dim=goal_dim,
-        action_dim=NUM_ACTIONS,
-        discrete=True,
-        episode_length=episode_length,
-        reset=reset,
-        step=b.step,
-        goal_of=goal_of,
-        success=success,
-        distance=distance,
-        goal_xy=goal_xy,
-        eval_goals={"easy": eval_set, "hard": eval_set},
-        full_distance=full_distance,
-        layout=b.layout,
-        cell_size=1.0,
-        start_xy=np.asarray(b.start, np.float32),
-        xy_to_goal=xy_to_goal,
-        obs_features=features,
-        goal_features=features if goal == "full" else (
-            None if goal_input == "raw" else cell_onehot_goal(H, W, keep_raw=goal_input == "onehot+raw")),
-        obs_levels=np.tile(CHANNEL_MAX, H * W),
-        goal_levels=np.tile(CHANNEL_MAX, H * W) if goal == "full" else None,
-        notes=(f"{navix_id(name)}, " + (
-            "a new layout every episode; the evaluation goal is each episode's own, on layouts drawn "
-            "from evaluation keys" if drawn else
-            f"one fixed layout (layout_seed={layout_seed}); one evaluation goal: easy and hard are the "
-            f"same set; scripted solution {len(b.plan)} actions") + "; episodes end at the time limit only"),
-        episode_goal=episode_goal,
-        reachable=draws.reachable(b, (lambda g: g) if goal == "substate" else decode) if drawn else None,
-        layout_of=draws.layout_of(b) if drawn else None,
-    )
+        return lambda x: onehot_features(x, H, W)
+    if obs_coding == "onehot+player":
+        return lambda x: jnp.concatenate([onehot_features(x, H, W), player_features(x, H, W)], -1)
+    if obs_coding == "compact":
+        return lambda x: compact_features(x, built)
+    return None
 
+
+def _notes(name: str, built: BuiltTask, drawn: bool, layout_seed: int) -> str:
+    return f"{navix_id(name)}, " + (
+        "a new layout every episode; the evaluation goal is each episode's own, on layouts drawn "
+        "from evaluation keys" if drawn else
+        f"one fixed layout (layout_seed={layout_seed}); one evaluation goal: easy and hard are the "
+        f"same set; scripted solution {len(built.plan)} actions") + "; episodes end at the time limit only"
