@@ -18,6 +18,11 @@ def test_readme_is_short_enough_for_users():
     assert len(README) <= 12_000, f"README.md has {len(README)} characters; move detail to docs/"
 
 
+def test_the_results_page_is_short_enough_to_follow():
+    text = (ROOT / "docs" / "results.md").read_text()
+    assert len(text) <= 15_000, f"docs/results.md has {len(text)} characters; move detail to docs/ablations.md"
+
+
 def _anchor(title: str) -> str:
     """GitHub's anchor of a Markdown heading."""
     import re
@@ -160,8 +165,8 @@ def test_the_readme_summary_shows_only_runs_at_todays_defaults(tmp_path):
 
     row = verdicts.summary_table([tmp_path]).splitlines()[2].split("|")
     assert row[1].strip().startswith("pointmaze-hardest, substate, easy")
-    # ucgr and mega shown (IQM, interval, seeds); achieved and crl not given
-    assert "(3)" in row[2] and "(3)" in row[3] and row[4].strip() == row[5].strip() == "—"
+    # ucgr and mega shown (IQM, interval, seeds); achieved and crl not run
+    assert "(3)" in row[2] and "(3)" in row[3] and row[4].strip() == row[5].strip() == "not run"
     cfg_file = tmp_path / "ucgr" / "config.json"
     cfg = json.loads(cfg_file.read_text())
     cfg_file.write_text(json.dumps({**cfg, "mega_candidates": 7}))
@@ -169,7 +174,7 @@ def test_the_readme_summary_shows_only_runs_at_todays_defaults(tmp_path):
     cfg_file.write_text(json.dumps({**cfg, "ucgr_subset": 256}))
     assert verdicts.off_defaults(tmp_path / "ucgr") == {"ucgr_subset": (256, 16)}
     row = verdicts.summary_table([tmp_path]).splitlines()[2].split("|")
-    assert row[2].strip() == "—" and "(3)" in row[3]
+    assert row[2].strip() == "not run" and "(3)" in row[3]
 
 
 def test_the_summary_by_a_setting_gives_a_row_per_value_and_refuses_other_changes(tmp_path):
@@ -194,7 +199,7 @@ def test_the_summary_by_a_setting_gives_a_row_per_value_and_refuses_other_change
     assert lines[0].split("|")[2].strip() == "gamma" and lines[0].split("|")[-2].strip() == "ucgr > crl"
     values = {ln.split("|")[2].strip(): ln for ln in lines[2:]}
     assert set(values) == {"0.5", "0.99"} and len(lines) == 2 + 2 * 2   # two goal sets (easy, hard) per value
-    assert "(3)" in values["0.5"].split("|")[4] and values["0.5"].split("|")[3].strip() == "—"
+    assert "(3)" in values["0.5"].split("|")[4] and values["0.5"].split("|")[3].strip() == "not run"
     cfg_file.write_text(json.dumps({**cfg, "gamma": 0.5, "batch_size": 64}))
     assert "0.5" not in {ln.split("|")[2].strip() for ln in verdicts.summary_table([tmp_path], by="gamma").splitlines()[2:]}
     marker = _frontier_table()._make(["--summary", "--by", "gamma", str(tmp_path)])   # as a page's marker reads

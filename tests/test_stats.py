@@ -12,16 +12,17 @@ from scipy import stats as sps
 from ucgr.report import cells, stats, verdicts
 
 
-def _brute_p(x, y, alternative="greater"):
-    """Every split of the pooled seeds into len(x) and len(y), U = #(x > y) + #(x = y) / 2."""
+def _brute_p(x, y, alternative="greater", tie=0.0):
+    """Every split of the pooled seeds into len(x) and len(y), U = #(x > y) + #(x = y) / 2 (a pair
+    within ``tie`` equal)."""
     x, y = np.asarray(x, float), np.asarray(y, float)
     pooled, n = np.concatenate([x, y]), len(x)
-    u = stats.prob_improvement(x, y) * len(x) * len(y)
+    u = stats.prob_improvement(x, y, tie) * len(x) * len(y)
     null = []
     for pick in combinations(range(len(pooled)), n):
         mask = np.zeros(len(pooled), bool)
         mask[list(pick)] = True
-        null.append(stats.prob_improvement(pooled[mask], pooled[~mask]) * len(x) * len(y))
+        null.append(stats.prob_improvement(pooled[mask], pooled[~mask], tie) * len(x) * len(y))
     null = np.array(null)
     return float(np.mean(null >= u - 1e-9) if alternative == "greater" else np.mean(null <= u + 1e-9))
 
@@ -146,8 +147,71 @@ def test_a_claim_whose_comparisons_disagree_is_mixed():
     assert verdicts.combine(["reproduced", None]) is None
 
 
-def _cell(values, steps=1000):
-    return {"values": np.asarray(values, float), "steps": steps, "seeds": len(values), "run": "r"}
+def _cell(values, steps=1000, episodes=None):
+    return {"values": np.asarray(values, float), "steps": steps, "seeds": len(values), "run": "r",
+            "episodes": episodes}
+
+
+def test_the_resolution_of_an_evaluation_is_the_bound_on_a_rate_none_of_its_episodes_reached():
+    """1 − 0.05^(1/N): the one-sided 95% Clopper–Pearson upper bound for 0 successes of N (scipy's
+    beta quantile), about 3/N; the coarser of two cells sets a comparison's tie."""
+    for n in (8, 32, 128, 1000):
+        assert stats.resolution(n) == pytest.approx(sps.beta.ppf(0.95, 1, n), rel=1e-9)
+        assert 2 / n < stats.resolution(n) < 3 / n
+    assert stats.resolution(128) == pytest.approx(0.0231, abs=1e-4)
+    assert stats.resolution(32) == pytest.approx(0.0894, abs=1e-4)
+    assert stats.resolution(None) == stats.resolution(0) == 0.0
+    assert stats.tie_of(128, 32) == stats.resolution(32) and stats.tie_of(None, None) == 0.0
+    assert "resolution" in stats.RULE and "3/N" in stats.RULE
+
+
+def test_a_difference_below_the_resolution_is_a_tie_in_every_statistic():
+    tie = stats.resolution(128)
+    assert stats.prob_improvement([2 / 128], [0.0], tie) == 0.5          # 2 of 128 against 0: a tie
+    assert stats.prob_improvement([3 / 128], [0.0], tie) == 1.0          # 3 of 128: above the resolution
+    assert stats.prob_improvement([2 / 128], [0.0]) == 1.0               # without a tie width: exact ties only
+    assert stats.poi_ci([2 / 128] * 8, [0.0] * 8, tie=tie) == (0.5, 0.5)
+    rng = np.random.default_rng(7)
+    for _ in range(3):   # the permutation test as a brute-force enumeration of U with that tie width
+        x = np.where(rng.uniform(size=6) < 0.5, 0.0, rng.integers(1, 6, 6) / 128)
+        y = np.where(rng.uniform(size=5) < 0.7, 0.0, rng.integers(1, 6, 5) / 128)
+        for alt in ("greater", "less"):
+            assert stats.permutation_p(x, y, alt, tie=tie) == pytest.approx(_brute_p(x, y, alt, tie), abs=1e-12)
+
+
+def test_eight_zeros_against_one_seed_at_two_of_128_episodes_is_not_reproduced(monkeypatch):
+    """FourRooms' fixed draw, the cells the old rule called reproduced (p 0.038, the floor for four
+    non-zero seeds of 8): one of ucgr's four is 2 of 128 episodes, below the evaluation's resolution,
+    so it ties with the zeros: three non-zero seeds, p 0.10, not separated."""
+    ucgr = np.array([80, 124, 8, 0, 0, 2, 0, 0]) / 128
+    zeros = np.zeros(8)
+    old = stats.comparison(ucgr, zeros)                                  # exact ties only: the old rule
+    assert old["p"] == pytest.approx(comb(12, 4) / comb(16, 8)) and old["verdict"] == "reproduced"
+    new = stats.comparison(ucgr, zeros, tie=stats.tie_of(128, 128))
+    assert new["poi"] == pytest.approx(0.5 + 3 / 16)
+    assert new["p"] == pytest.approx(comb(13, 5) / comb(16, 8)) and new["verdict"] == "not separated"
+    three = np.array([80, 124, 8, 0, 0, 3, 0, 0]) / 128                # 3 of 128 is resolved: still reproduced
+    assert stats.comparison(three, zeros, tie=stats.tie_of(128, 128))["verdict"] == "reproduced"
+    # as the tables judge run folders: each cell's evaluation episodes set the tie
+    data = {("t", "substate", "easy", "ucgr"): _cell(ucgr, episodes=128),
+            ("t", "substate", "easy", "achieved"): _cell(zeros, episodes=128)}
+    monkeypatch.setattr(verdicts, "finals", lambda folders, by=None: data)
+    md = verdicts.claims_table([], [("c", "ucgr ahead", [("t", "substate", "easy", "ucgr", "achieved")])])
+    row = md.splitlines()[2].split("|")
+    assert "(not separated)" in row[6] and row[-2].strip() == "**not separated**"
+    assert "**" not in verdicts.summary_table([]).splitlines()[2]       # no bold cell either
+
+
+def test_a_cell_not_run_says_so_and_a_dash_is_only_a_missing_interval(monkeypatch):
+    rng = np.random.default_rng(4)
+    data = {("t", "substate", "easy", "ucgr"): _cell(rng.uniform(0.8, 1, 8)),
+            ("t", "substate", "easy", "crl"): _cell(rng.uniform(0, 0.2, 3))}
+    monkeypatch.setattr(verdicts, "finals", lambda folders, by=None: data)
+    row = [c.strip() for c in verdicts.summary_table([]).splitlines()[2].split("|")]
+    assert row[3] == row[4] == "not run" and row[5].endswith("— (3)")   # mega, achieved not run; crl: no interval
+    md = verdicts.claims_table([], [("c", "ucgr ahead of mega", [("t", "substate", "easy", "ucgr", "mega")])])
+    cols = [c.strip() for c in md.splitlines()[2].split("|")]
+    assert "—" not in md.splitlines()[2] and cols[6] == "not run" and cols[-2] == "**not run**"
 
 
 def test_the_claims_table_prints_the_rule_no_interval_for_three_seeds_and_mixed(monkeypatch):

@@ -175,6 +175,7 @@ def final_metrics(runs: list[CellRun], eval_set: str | None = None) -> list[dict
             row = {"task": p["env"], "goal": p["goal"], "eval_set": "easy=hard" if p["same_sets"] else p["eval_set"],
                    "method": s["method"], "settings": s["variant"], "seeds": s["seeds"],
                    "env_steps": int(s["x"][-1]) if len(s["x"]) else 0, "run": r.path.name,
+                   "eval_episodes": r.cfg.get("eval_episodes"),
                    "pooled": " ".join(q.name if q.name != r.path.name else str(q) for q in r.pooled)}
             for m in METRICS:
                 sm = ps[m][pi]["series"][si]
@@ -205,10 +206,17 @@ def comparisons(rows: list[dict]) -> list[dict]:
         cells = sorted(cells, key=lambda r: (METHOD_ORDER.get(r["method"], 9), r["settings"] or ""))
         for i, a in enumerate(cells):
             for b in cells[i + 1:]:
-                c = stats.comparison(success_values(a), success_values(b))
+                c = stats.comparison(success_values(a), success_values(b), tie=stats.tie_of(
+                    *(_episodes(r) for r in (a, b))))
                 out.append({"task": task, "goal": goal, "eval_set": es, "env_steps": steps,
                             "x": _label(a), "y": _label(b), **c})
     return out
+
+
+def _episodes(row) -> int | None:
+    """A row's evaluation episodes per set (None where a final.csv from before the column lacks it)."""
+    v = row.get("eval_episodes")
+    return int(float(v)) if v not in (None, "") else None
 
 
 def _label(row) -> str:
@@ -251,7 +259,7 @@ def write_final_table(rows: list[dict], stem: Path) -> list[Path]:
         cells = [f"{bold}{r['success_iqm']:.2f}{bold} {stats.interval(r['success_iqm_lo'], r['success_iqm_hi'], n)}",
                  f"{r['success_mean']:.2f} {stats.interval(r['success_mean_lo'], r['success_mean_hi'], n)}"]
         cells += [f"{r[f'{m}_mean']:.3f} ± {r[f'{m}_std']:.3f}" for m in METRICS]
-        lines.append(f"| {r['task']} | {r['goal']} | {r['eval_set']} | {r['method']} | {r['settings'] or '—'} | "
+        lines.append(f"| {r['task']} | {r['goal']} | {r['eval_set']} | {r['method']} | {r['settings'] or 'defaults'} | "
                      f"{r['seeds']} | {r['env_steps']:,} | " + " | ".join(cells) + " |")
     text = (f"Final evaluation of each cell: success as IQM and mean over seeds with 95% percentile bootstrap "
             f"intervals ({stats.REPS:,} resamples; — below {stats.MIN_SEEDS} seeds; bold: a cell that beats every "

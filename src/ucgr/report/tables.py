@@ -72,12 +72,12 @@ def cell_line(cell: Path, threshold: float = 0.5) -> dict:
         "seeds": len(seeds), "steps": int(fin[0]["env_steps"]),
         "success": f"{succ.mean():.2f} ± {succ.std():.2f}",
         f"≥{threshold}": f"{int((succ >= threshold).sum())}/{len(seeds)}",
-        "steps to 0.5": f"{np.mean(first) / 1e3:.0f}k ({len(first)})" if first else "—",
+        "steps to 0.5": f"{np.mean(first) / 1e3:.0f}k ({len(first)})" if first else "never",
         "at_goal": f"{mean('curriculum/at_goal_share'):.2f}",
         "reached": f"{mean('curriculum/commanded_reached'):.2f}",
         "goal_found": f"{mean('curriculum/eval_goal_found_easy'):.3f}",
         "found ever": f"{ever}/{len(seeds)}",
-        "corr": "—" if np.isnan(mean("curriculum/score_visits_corr")) else f"{mean('curriculum/score_visits_corr'):+.2f}",
+        "corr": "n/a" if np.isnan(mean("curriculum/score_visits_corr")) else f"{mean('curriculum/score_visits_corr'):+.2f}",
         "cmd dist": f"{mean('curriculum/goal_dist_mean'):.1f}",
     })
     return out
@@ -95,7 +95,7 @@ def table(folders) -> str:
     keys = [k for k in lines[0]
             if k not in SETTING_COLUMNS or len({str(line[k]) for line in lines if line[k] is not None}) > 1]
     md = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
-    md += ["| " + " | ".join("—" if line[k] is None else str(line[k]) for k in keys) + " |" for line in lines]
+    md += ["| " + " | ".join("" if line[k] is None else str(line[k]) for k in keys) + " |" for line in lines]
     return "\n".join(md)
 
 
@@ -131,9 +131,9 @@ def final_csv_table(files) -> str:
             for es in sets:
                 hit = [r for r in mine if r["method"] == m and r["eval_set"] == es and
                        not (m == "crl" and es in ("easy", "hard") and r["run"].endswith("crl-" + ({"easy", "hard"} - {es}).pop()))]
-                vals.append(f"{float(hit[0]['success_mean']):.2f}" if hit else "—")
+                vals.append(f"{float(hit[0]['success_mean']):.2f}" if hit else verdicts.NOT_RUN)
             cells.append(" / ".join(vals))
-        md.append(f"| {task} | {goal} |" + (f" {setting or '—'} |" if shown else "") +
+        md.append(f"| {task} | {goal} |" + (f" {setting or 'defaults'} |" if shown else "") +
                   f" {span} | {mine[0]['seeds']} | " + " | ".join(cells) + " |")
     return "\n".join(md)
 

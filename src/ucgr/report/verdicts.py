@@ -24,6 +24,7 @@ from ucgr.runs import saved as saved_run
 
 NAVIX_SET = "easy=hard"
 HARDEST = "pointmaze-hardest"
+NOT_RUN = "not run"   # a cell with no run at the defaults; in every table "—" is only a missing interval
 FIXED = "/fixed"   # a Navix task's fixed-draw panel beside its random-layout one (task name + FIXED)
 
 
@@ -108,8 +109,14 @@ def _finals(runs) -> dict:
         if key in out:
             raise ValueError(f"two runs at the defaults for {key}: {out[key]['run']} and {row['run']}")
         out[key] = {"values": cells.success_values(row), "steps": int(row["env_steps"]), "seeds": int(row["seeds"]),
-                    "run": row["run"]}
+                    "run": row["run"], "episodes": row.get("eval_episodes")}
     return out
+
+
+def compare(a: dict, b: dict) -> dict:
+    """``stats.comparison`` of two cells of ``finals``, their seeds within the coarser cell's
+    evaluation resolution (``stats.tie_of`` their evaluation episodes) counted as ties."""
+    return stats.comparison(a["values"], b["values"], tie=stats.tie_of(a.get("episodes"), b.get("episodes")))
 
 
 def judge(data: dict, comparisons) -> list[dict]:
@@ -121,7 +128,7 @@ def judge(data: dict, comparisons) -> list[dict]:
         if a is None or b is None:
             out.append({**c, "verdict": None})
             continue
-        out.append({**c, **stats.comparison(a["values"], b["values"]), "seeds": (a["seeds"], b["seeds"]),
+        out.append({**c, **compare(a, b), "seeds": (a["seeds"], b["seeds"]),
                     "steps": a["steps"]})
     return out
 
@@ -132,7 +139,7 @@ CLAIM_RULE = ("a claim is *reproduced* where every one of its comparisons is, *m
 
 
 def combine(verdicts) -> str | None:
-    """A claim's verdict from its comparisons' (None: not measured), as ``CLAIM_RULE`` says."""
+    """A claim's verdict from its comparisons' (None: a cell not run), as ``CLAIM_RULE`` says."""
     if any(v is None for v in verdicts):
         return None
     if "reproduced" in verdicts and "contradicted" in verdicts:
@@ -161,14 +168,14 @@ def claims_table(folders, claims=None) -> str:
             head = f"{name}: {text}" if i == 0 else ""
             task = j["task"].replace("navix-", "")
             if j["verdict"] is None:
-                row = ["—", "—", "not measured", "—"]
+                row = ["", "", NOT_RUN, ""]
             else:
                 row = [_steps(j["steps"]), f"{j['seeds'][0]}, {j['seeds'][1]}",
                        f"{_poi_text(j)} ({j['verdict']})",
                        stats.p_text(j)]
             es = "one" if j["eval_set"] == NAVIX_SET else j["eval_set"]
             md.append(f"| {head} | {task}: {j['x']} > {j['y']} | {es} | " + " | ".join(row) + " | "
-                      + (f"**{verdict or 'not measured'}**" if i == 0 else "") + " |")
+                      + (f"**{verdict or NOT_RUN}**" if i == 0 else "") + " |")
     md += ["", f"P(X > Y): a seed of X against one of Y, ties half, with its 95% bootstrap interval "
                f"({stats.REPS:,} resamples); p: the one-sided Mann–Whitney permutation p-values of X above Y and of "
                f"Y above X (exact: every split of the pooled seeds; MC: {stats.PERMUTATIONS:,} seeded random splits). "
@@ -181,7 +188,8 @@ METHOD_COLUMNS = ("ucgr", "mega", "achieved", "crl")
 
 def summary_table(folders, by: str | None = None) -> str:
     """Final success per task (IQM and its 95% interval over seeds) of each method at today's
-    defaults, "—" for the interval of a cell under ``stats.MIN_SEEDS`` seeds; bold only where a method
+    defaults, "—" for the interval of a cell under ``stats.MIN_SEEDS`` seeds, "not run" for a cell with
+    no run; bold only where a method
     beats every other of its row (each comparison "reproduced" by ``stats.verdict``'s rule). With
     ``by`` (a setting), a row per task and value of that setting, and a column judging Fig. 4's
     comparison there, ``ucgr`` against ``crl``."""
@@ -195,12 +203,12 @@ def summary_table(folders, by: str | None = None) -> str:
         row = []
         for m in METHOD_COLUMNS:
             if m not in here:
-                row.append("—")
+                row.append(NOT_RUN)
                 continue
             v = here[m]["values"]
             lo, hi = stats.bootstrap_ci(v)
             others = [o for o in here if o != m]
-            best = others and all(stats.comparison(v, here[o]["values"])["verdict"] == "reproduced" for o in others)
+            best = others and all(compare(here[m], here[o])["verdict"] == "reproduced" for o in others)
             iqm = f"{stats.iqm(v):.2f}"
             row.append(f"{'**' + iqm + '**' if best else iqm} {stats.interval(lo, hi, len(v))} ({len(v)})")
         if by:
@@ -213,11 +221,11 @@ def summary_table(folders, by: str | None = None) -> str:
 
 
 def _judged(here: dict, x: str, y: str) -> str:
-    """P(X > Y) with its interval, the two one-sided p-values and the verdict, or "—" where a cell is
-    missing."""
+    """P(X > Y) with its interval, the two one-sided p-values and the verdict, or "not run" where a
+    cell is missing."""
     if x not in here or y not in here:
-        return "—"
-    c = stats.comparison(here[x]["values"], here[y]["values"])
+        return NOT_RUN
+    c = compare(here[x], here[y])
     return f"{_poi_text(c)}, p {stats.p_text(c)}: {c['verdict']}"
 
 
@@ -243,7 +251,7 @@ def correlation_table(folders) -> str:
         def spread(key):
             v = np.array([row.get(key, np.nan) for row in fin], float)
             v = v[np.isfinite(v)]
-            return f"{v.mean():+.2f} [{v.min():+.2f}, {v.max():+.2f}]" if len(v) else "—"
+            return f"{v.mean():+.2f} [{v.min():+.2f}, {v.max():+.2f}]" if len(v) else "n/a"
 
         md.append(f"| {r.env.replace('navix-', '')} | {r.method} | {setting} | {len(fin)} | "
                   f"{spread('curriculum/score_visits_corr')} | {spread('curriculum/score_start_dist_corr')} |")
