@@ -113,19 +113,31 @@ def _copy(reference, tmp_path, keep_until: int):
 # interruptions: the resumed run's rows are the uninterrupted run's
 
 def test_resume_is_bit_exact(tiny_cfg, tmp_path):
+    """A run stopped after its second checkpoint (evaluation 2 of 4) and resumed writes the rows and
+    the summary of the run done in one go: evaluations 3 and 4 are trained again from the checkpoint
+    (the rows a stopped run had written after it, here replaced by wrong values, are cut and rewritten)."""
     cfg = tiny_cfg.replace(method="mega", num_evals=4, steps=256 + 4 * 3 * 128, keep_checkpoints=10)
     run(cfg, progress=False, run_dir=tmp_path / "whole")
-    # The same run stopped after its second checkpoint (evaluation 2) and resumed.
+    # The run as a stop after evaluation 3 could leave it: checkpoints up to evaluation 2, rows of
+    # evaluation 3 (here wrong: a resume that kept them, or trained nothing, shows them), no summary.
     part = tmp_path / "part"
-    run(cfg.replace(num_evals=4), progress=False, run_dir=part)
+    shutil.copytree(tmp_path / "whole", part)
     from ucgr.runs import checkpoint as ckpt
 
     for p in ckpt.all_checkpoints(part / "checkpoints"):
         if not p.name.startswith("ckpt_00002"):
             p.unlink()
+    (part / "summary.json").unlink()
+    rows = [json.loads(line) for line in (part / "metrics.jsonl").read_text().splitlines()]
+    (part / "metrics.jsonl").write_text("".join(json.dumps({**r, "easy/success": -1.0} if r["eval"] == 3 else r) + "\n"
+                                                for r in rows if r["eval"] <= 3))
     res = run(cfg, progress=False, run_dir=part, resume=True)
-    assert len(res.rows) == 4
+    assert [r["eval"] for r in res.rows] == [1, 2, 3, 4]
+    assert json.loads((part / "resumes.jsonl").read_text().splitlines()[-1])["checkpoint"] == "ckpt_00002_000.npz"
     assert _rows(tmp_path / "whole") == _rows(part)
+    summary = lambda d: {k: v for k, v in json.loads((d / "summary.json").read_text()).items()   # noqa: E731
+                         if k not in ("wall_time", "time_to_first_update", "steps_per_sec")}
+    assert summary(part) == summary(tmp_path / "whole")
 
 
 def default_sigint():
@@ -174,6 +186,9 @@ def test_sigkill_then_resume_equals_the_run_in_one_go(reference, tmp_path, capsy
     lines = (d / "metrics.csv").read_text().splitlines()
     assert all(len(x.split(",")) == len(lines[0].split(",")) for x in lines)
     last = sorted(p.name for p in (d / "checkpoints").glob("*.npz"))[-1]
+    # a checkpoint the kill cut short, named after the newest (the run may have left one itself)
+    torn = d / "checkpoints" / f"ckpt_{SIG['num_evals'] - 1:05d}_000.npz.tmp"
+    torn.write_bytes(b"PK\x03\x04 cut short")
     capsys.readouterr()
     _train("--resume", str(d))
     m = re.search(r"resumed from (ckpt_(\d{5})_000\.npz)", capsys.readouterr().out)
