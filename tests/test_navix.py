@@ -29,6 +29,16 @@ DOORKEY_SOLUTION = [R, F, PICK,                  # face the key from (2, 1), pic
 KC32_SOLUTION = [R, R, F, F, R, TOGGLE, F, PICK,  # open (3, 2), pick up the key at (3, 1)
                  R, R, F, L, F, F, R, TOGGLE, F,  # back up the corridor, unlock (1, 4), step in
                  R, R, DROP, L, L, PICK]          # drop the key on (1, 3), pick up the ball (1, 5)
+# FourRooms: the start (8, 11) faces west; the goal tile is (7, 3), in the room to the west, through
+# the gap in the wall at (5, 9)
+FOURROOMS_SOLUTION = [R, F, F, F,                 # north to (5, 11)
+                      L] + [F] * 8 + [            # west through the gap (5, 9) to (5, 3)
+                      L, F, F]                    # south to the goal tile (7, 3)
+# KeyCorridor S3R3: the start (3, 3) faces north; the key lies at (1, 1) behind the closed door (1, 2),
+# the ball at (1, 5) behind the locked door (1, 4)
+KC33_SOLUTION = [F, F, L, TOGGLE, F, PICK,        # up to (1, 3), open (1, 2), step in, pick up the key
+                 L, L, F, TOGGLE, F,              # back east to (1, 3), unlock (1, 4), step in
+                 R, R, DROP, R, R, PICK]          # drop the key on (1, 3), pick up the ball (1, 5)
 
 
 @pytest.fixture(scope="module")
@@ -151,13 +161,22 @@ def test_reset_matches_navix_state(tasks, name):
     ("navix-empty", EMPTY_SOLUTION),
     ("navix-doorkey", DOORKEY_SOLUTION),
     ("navix-keycorridor-s3r2", KC32_SOLUTION),
-    ("navix-fourrooms", None),                                    # the module's own script
-    ("navix-keycorridor-s3r3", None),
+    ("navix-fourrooms", FOURROOMS_SOLUTION),
+    ("navix-keycorridor-s3r3", KC33_SOLUTION),
 ])
 def test_scripted_solution_reaches_eval_goal(tasks, name, actions):
-    if actions is None:
-        actions = solution(name)
+    """A hand-written solution (not the planner's, whose end state defines the evaluation goal) first
+    reaches the evaluation goal at its last action, where Navix's own state says the task is solved:
+    on the goal tile Navix placed, or with the ball in the player's pocket."""
     obs, term, _ = replay(name, actions)
+    t = tasks[name, "substate"]
+    end = np.asarray(t.goal_of(jnp.asarray(obs[-1])))
+    navix_goal = np.asarray(t.reset(jax.random.PRNGKey(0)).timestep.state.entities["goal"].position).reshape(-1)
+    if name.startswith("navix-keycorridor"):
+        np.testing.assert_array_equal(end[2:5], [0, 0, 1])     # the ball (Navix's "goal" entity) held
+        assert abs(end[:2] - navix_goal).sum() == 1             # from the cell beside it
+    else:
+        np.testing.assert_array_equal(end[:2], navix_goal)     # on Navix's goal tile
     for space in ("substate", "full"):
         t = tasks[name, space]
         goal = jnp.asarray(t.eval_goals["easy"][0])

@@ -304,13 +304,11 @@ def test_layout_seed_builds_another_layout_and_is_refused_where_it_does_not_appl
         validate(Config(env="navix-doorkey", layout_seed=-1))
 
 
-def test_layout_seed_whose_start_is_the_goal_is_a_clear_error(monkeypatch):
+def test_layout_seed_whose_start_is_the_goal_is_a_clear_error():
+    """FourRooms' fixed draw of layout_seed 19 (Navix 0.7.4 samples the start and the goal cell with
+    replacement, and draws the same cell here): a ConfigError that says so, not a task solved at reset."""
     from ucgr.envs import registry as tasks
-    from ucgr.envs.navix import task as navix_pkg
 
-    def coincide(name, **kw):
-        raise ValueError(f"{name} with layout_seed={kw['layout_seed']}: start and goal coincide; use another layout_seed")
-
-    monkeypatch.setattr(navix_pkg, "make_navix", coincide)
-    with pytest.raises(ConfigError, match="start and goal coincide"):
-        tasks.build("navix-empty", layout_seed=7)
+    with pytest.raises(ConfigError, match=r"^navix-fourrooms with layout_seed=19: start and goal coincide; "
+                                          r"use another layout_seed$"):
+        tasks.build("navix-fourrooms", layout_seed=19, navix_layouts="fixed")

@@ -67,15 +67,23 @@ def test_navix_suite_one_crl_cell_per_task():
         assert all(_shared(c.cfg) == _shared(group[0].cfg) for c in group)
 
 
-def test_antmaze_suites_listed_and_checked_only_when_the_task_exists():
+def test_antmaze_suites_listed_and_checked_only_when_the_task_exists(monkeypatch):
+    """The ant suites are listed without checking their tasks; checked, they are built where the ant
+    task exists (here: Brax is a dependency) and refused in one line where it does not."""
+    from ucgr.envs import registry
+
     for name, goal in (("antmaze-substate", "substate"), ("antmaze-full", "full")):
         cells, _ = sw.suite_cells(name, "paper", check=False)
         assert len(cells) == 3 * 5 and {c.cfg.goal for c in cells} == {goal}
-        if sw.task_available("antmaze-u"):
+        checked, _ = sw.suite_cells(name, "smoke")
+        assert [c.name for c in checked] == [c.name for c in sw.suite_cells(name, "smoke", check=False)[0]]
+    real = registry.known
+    monkeypatch.setattr(registry, "known", lambda env: not env.startswith("antmaze") and real(env))
+    for name in ("antmaze-substate", "antmaze-full"):
+        assert len(sw.suite_cells(name, "paper", check=False)[0]) == 15   # listed still
+        with pytest.raises(ConfigError, match=r"^task antmaze-big is not available in this build "
+                                              r"\(nor antmaze-hardest, antmaze-u\)$"):
             sw.suite_cells(name, "smoke")
-        else:
-            with pytest.raises(ConfigError, match="not available"):
-                sw.suite_cells(name, "smoke")
 
 
 def test_explicit_grid_and_set_lists():
