@@ -58,7 +58,7 @@ def test_navix_empty_three_seeds_at_the_defaults(tmp_path, user_environ, method)
     assert len(last) == 3 and sum(v >= 0.9 for v in last.values()) >= 2, last
 
 
-# Slow (about 200 s beside the suite): CI keeps ucgr's Navix check and crl's point-maze one within 10 minutes.
+# Slow (about 200 s beside the suite): CI keeps one learning check, ucgr's on navix-empty, within 10 minutes.
 @pytest.mark.slow
 def test_achieved_control_learns_navix_empty(tmp_path, user_environ):
     """The control (uniform achieved goals), three seeds vmapped at the defaults: at least two end at

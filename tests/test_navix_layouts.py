@@ -16,7 +16,6 @@ from ucgr import cli, envs  # noqa: E402
 from ucgr.config import Config, resolve, validate  # noqa: E402
 from ucgr.envs.navix.draws import solve_draws  # noqa: E402
 from ucgr.envs.navix.registry import CHANNEL_MAX, MAIN_TASKS, TAG_WALL, TOGGLE  # noqa: E402
-from ucgr.envs.spec import NAVIX_LAYOUT_DEFAULTS  # noqa: E402
 from ucgr.errors import ConfigError  # noqa: E402
 from ucgr.training import evaluate as evaluation  # noqa: E402
 
@@ -66,10 +65,16 @@ def test_the_evaluation_goal_follows_the_layout(tasks, starts, name):
     """Each draw's evaluation goal sits on that draw's goal tile (KeyCorridor: the ball's cell), as
     Navix's own state places it, holding what the task needs; no draw starts solved."""
     t, s = tasks[name], starts[name]
-    if not t.drawn:
+    target = np.asarray(s.timestep.state.entities["goal"].position).reshape(len(KEYS), 2)
+    if not t.drawn:   # Empty: one map, one goal tile (the far corner) for every key, the fixed goal on it
+        assert len({tuple(c) for c in target}) == 1
+        goal = np.asarray(t.eval_goals["easy"][0])
+        np.testing.assert_array_equal(goal[:2], target[0])
+        np.testing.assert_array_equal(goal[2:5], HELD["empty"])
+        goals = np.broadcast_to(goal, (len(KEYS), len(goal)))
+        assert not np.asarray(jax.jit(jax.vmap(t.success))(s.obs, jnp.asarray(goals))).any()
         return
     goals = np.asarray(jax.jit(jax.vmap(t.episode_goal))(s))
-    target = np.asarray(s.timestep.state.entities["goal"].position).reshape(len(goals), 2)
     np.testing.assert_array_equal(goals[:, :2], target)
     np.testing.assert_array_equal(goals[:, 2:5], np.broadcast_to(HELD[_family(name)], (len(goals), 3)))
     cells = len({tuple(g) for g in goals[:, :2]})
@@ -201,7 +206,7 @@ def test_the_defaults_follow_the_layouts_and_an_explicit_setting_wins():
         r = resolve(validate(Config(**kw)), True)
         return r.navix_layouts, r.navix_obs, r.navix_goal
 
-    drawn_obs = NAVIX_LAYOUT_DEFAULTS["navix_obs"][1]
+    drawn_obs = "onehot"   # the README: "random: onehot, cell+held; fixed: compact, cell+held+doors"
     assert got(env="navix-doorkey") == ("random", drawn_obs, "cell+held")
     assert got(env="navix-doorkey", navix_layouts="fixed") == ("fixed", "compact", "cell+held+doors")
     assert got(env="navix-empty") == ("random", "compact", "cell+held+doors")

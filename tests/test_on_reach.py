@@ -170,15 +170,27 @@ def test_eval_goal_found_is_the_share_of_stored_states_at_an_evaluation_goal():
 
 
 def test_summary_records_first_found_steps(tmp_path, tiny_cfg):
+    """summary.json's eval_goal_first_found: per set and seed, the env step at which each evaluation
+    goal was first achieved (None: never), the same record as the rows' eval_goals_ever share at every
+    evaluation (a goal counts there from the step it was found). Here some are found (seed 1 of the
+    tiny point-maze run finds easy and hard goals within its 768 steps), others not."""
     import json
 
     from ucgr.training.driver import run
 
-    res = run(tiny_cfg.replace(env="navix-empty", num_envs=8), seeds=[0, 1], progress=False, run_dir=tmp_path / "r")
+    res = run(tiny_cfg, seeds=[0, 1], progress=False, run_dir=tmp_path / "r")
     summary = json.loads((res.run_dir / "summary.json").read_text())
     found = summary["eval_goal_first_found"]
-    assert set(found) == {"easy"} and set(found["easy"]) == {"0", "1"}
-    assert all(len(v) == 1 and (v[0] is None or v[0] > 0) for v in found["easy"].values())
+    assert set(found) == {"easy", "hard"} and all(set(found[s]) == {"0", "1"} for s in found)
+    steps = [v for s in found for seed in found[s].values() for v in seed]
+    assert any(v is not None for v in steps) and None in steps   # something to check either way
+    E = tiny_cfg.num_envs
+    for row in res.rows:
+        for st in ("easy", "hard"):
+            first = found[st][str(row["seed"])]
+            assert all(v is None or (0 < v <= res.rows[-1]["env_steps"] and v % E == 0) for v in first)
+            ever = sum(v is not None and v <= row["env_steps"] for v in first) / len(first)
+            assert row[f"curriculum/eval_goals_ever_{st}"] == pytest.approx(ever), (row["eval"], st, first)
     row = res.rows[-1]
     for k in ("commanded_reached", "at_goal_share", "eval_goal_found_easy", "eval_goal_found_hard"):
         assert 0.0 <= row[f"curriculum/{k}"] <= 1.0

@@ -229,7 +229,6 @@ def _fake_run(root, name, method, desired, seeds, steps, rng, env="pointmaze-u",
 
 
 def test_plot_mean_and_std_match_numpy(tmp_path):
-    from ucgr.report import stats
     from ucgr.report.cells import find_runs
     from ucgr.report.plots import draw_figure, report
 
@@ -259,7 +258,10 @@ def test_plot_mean_and_std_match_numpy(tmp_path):
                 lo, hi = vals.mean(1) - vals.std(1), vals.mean(1) + vals.std(1)
                 if metric != "distance":
                     lo, hi = np.clip(lo, 0, 1), np.clip(hi, 0, 1)
-                ci = np.array([stats.bootstrap_ci(v) for v in vals])
+                # the IQM's 95% percentile bootstrap interval, worked out by hand: the IQM of 3 seeds is
+                # their mean, and a resample of all three the lowest (or the highest) seed has probability
+                # 1/27 = 3.7% > 2.5%: the interval runs from the lowest seed to the highest
+                ci = np.stack([vals.min(1), vals.max(1)], 1)
                 for b, (want_lo, want_hi) in ((band, (lo, hi)), (iqm_band, (ci[:, 0], ci[:, 1]))):
                     verts = b.get_paths()[0].vertices
                     for x, a, c in zip(steps, want_lo, want_hi):

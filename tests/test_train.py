@@ -112,18 +112,19 @@ def test_update_ratio_defaults_follow_the_task_family():
     runs JaxGCRL's ratio (one update per 16 env steps); a value given is kept."""
     from ucgr.sweep import suites
     from ucgr.envs import registry as tasks
-    from ucgr.config import FAMILY_DEFAULTS, PAPER_STEPS_PER_UPDATE, Config, ratio_text, resolve
+    from ucgr.config import Config, ratio_text, resolve
 
-    for env, discrete in (("pointmaze-u", False), ("antmaze-u", False), ("navix-empty", True)):
+    # the README's table of defaults: "point maze 16, ant 256, Navix 64"; the paper scale 1 per 16
+    for env, discrete, n in (("pointmaze-u", False, 16), ("antmaze-u", False, 256), ("navix-empty", True, 64)):
         cfg = resolve(Config(env=env), discrete)
-        assert cfg.updates_per_round == FAMILY_DEFAULTS["updates_per_round"][env.split("-")[0]]
+        assert cfg.updates_per_round == n, env
         assert resolve(Config(env=env, updates_per_round=3), discrete).updates_per_round == 3
     assert ratio_text(resolve(Config(env="pointmaze-u", updates_per_round=64), False)).endswith(
         "1 update per 64 env steps")
     for suite in suites.SUITES.values():
         for env in suite.tasks:
             paper = resolve(Config(env=env, **suite.scale("paper").settings), tasks.is_discrete(env))
-            assert paper.steps_per_round / paper.updates_per_round == PAPER_STEPS_PER_UPDATE, env
+            assert paper.steps_per_round / paper.updates_per_round == 16, env
 
 
 def test_number_of_environments_follows_the_task_family():
