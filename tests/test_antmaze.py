@@ -10,7 +10,8 @@ import json
 import numpy as np
 import pytest
 
-pytest.importorskip("brax")
+# brax is a dependency (pyproject.toml), not an option: a broken import fails the suite, not skips it
+import brax  # noqa: E402, F401
 
 from ucgr import cli  # noqa: E402
 from ucgr.config import Config, validate  # noqa: E402

@@ -99,7 +99,6 @@ def test_crl_moves_the_ant_toward_the_easy_goals(tmp_path, user_environ):
     (about 30 minutes here): every seed's mean x-y distance to the easy goals is at least 0.7 m below
     a standing ant's (8.2 m: the ant stays near its start), and some easy goal is reached. At 2M the
     5M runs in docs/figures/antmaze-u-5m (one seed each) were at 6.38 m (crl) and 6.60 m (ucgr)."""
-    pytest.importorskip("brax")
     import numpy as np
 
     from ucgr.envs import make

@@ -8,7 +8,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-pytest.importorskip("navix")
+# navix is a dependency (pyproject.toml), not an option: a broken import fails the suite, not skips it
+import navix  # noqa: E402, F401
 
 from ucgr import envs  # noqa: E402
 from ucgr.config import Config  # noqa: E402
