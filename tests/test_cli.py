@@ -59,10 +59,14 @@ BAD = [
     (["train", "--bogus-flag", "1"], "No such option"),
     (["train", "--config", "/nonexistent.toml"], "config file not found"),
     (["curriculum", "/nonexistent-run"], "no curriculum frames"),
+    (["sweep"], "ucgr sweep needs --suite NAME or --env TASK[,TASK...]"),
+    (["sweep", "--suite", "nosuch"], "unknown suite 'nosuch'; suites: pointmaze, antmaze-substate, antmaze-full, navix"),
+    (["sweep", "--env", "pointmaze-u", "--set", "critic_lr"], "--set takes KEY=V1,V2,...; got 'critic_lr'"),
+    (["sweep", "--env", "pointmaze-u", "--set", "critc_lr=1e-3"], "--set: unknown setting 'critc_lr' (did you mean"),
 ]
 
 
-@pytest.mark.parametrize("argv,needle", BAD, ids=[" ".join(a[1:3]) for a, _ in BAD])
+@pytest.mark.parametrize("argv,needle", BAD, ids=[" ".join(a[:3]) for a, _ in BAD])
 def test_bad_input_is_one_line_exit_2(capsys, no_training, argv, needle):
     code, err = _run(capsys, argv)
     assert code == 2

@@ -455,6 +455,32 @@ def test_checkpoint_settings_and_allow_change(reference, tmp_path, monkeypatch, 
                                                                               "keep_checkpoints": [10, 1]}
 
 
+def test_resume_of_what_cannot_be_resumed_is_one_line_exit_2(reference, tmp_path, capsys):
+    """--resume on a folder that is not a run, on a run with no checkpoint, and on a checkpoint of
+    another configuration (the run's config.json says hidden 64, its checkpoints hold 32): exit 2,
+    the documented line, nothing trained or written."""
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert _exit_code("--resume", str(empty)) == 2
+    assert capsys.readouterr().err.strip() == f"ucgr: error: cannot resume: no config.json in {empty}"
+    assert list(empty.iterdir()) == []
+    nock = _copy(reference, tmp_path / "nock", keep_until=4)
+    shutil.rmtree(nock / "checkpoints")
+    rows = (nock / "metrics.jsonl").read_text()
+    assert _exit_code("--resume", str(nock)) == 2
+    assert capsys.readouterr().err.strip() == f"ucgr: error: nothing to resume: no checkpoint in {nock / 'checkpoints'}"
+    other = _copy(reference, tmp_path / "other", keep_until=4)
+    config = json.loads((other / "config.json").read_text())
+    assert config["hidden"] == 32
+    (other / "config.json").write_text(json.dumps({**config, "hidden": 64}))
+    assert _exit_code("--resume", str(other)) == 2
+    err = capsys.readouterr().err.strip()
+    assert re.fullmatch(r"ucgr: error: checkpoint ckpt_00004_000\.npz does not fit this configuration \(an array "
+                        r"of shape \([\d, ]+\) where \([\d, ]+\) is expected\)", err), err
+    assert (nock / "metrics.jsonl").read_text() == rows == (other / "metrics.jsonl").read_text()
+    assert not (other / "resumes.jsonl").exists() or "ckpt" not in (other / "resumes.jsonl").read_text()
+
+
 def test_yaml_and_json_config_files(reference, tmp_path, monkeypatch):
     """--config FILE takes the flags' names (hyphens or underscores) and gives the run the flags give
     it; a flag typed on top of the file wins."""
