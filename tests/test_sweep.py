@@ -287,6 +287,55 @@ def test_plot_mean_and_std_match_numpy(tmp_path):
     assert f"{final.mean():.3f} ± {final.std():.3f}" in md
 
 
+def test_first_seed_cells_pool_with_the_earlier_seeds_and_only_theirs(tmp_path):
+    """--first-seed 3 plans seeds 3, 4, ... (the run's seed setting the first of them); the report
+    pools run folders of one configuration on disjoint seeds into one cell (3 + 5 seeds: the 8 of a
+    verdict), whatever their bookkeeping settings (checkpoints, log, run folder), and keeps apart a
+    folder that differs in one setting of what was trained (steps, layouts, goal input, observation
+    coding, a setting of the method's own) or shares a seed."""
+    from ucgr.report.cells import final_metrics, find_runs
+
+    cells = sw.expand(["navix-doorkey"], ["crl"], ["substate"], 5, {}, seed0=3)
+    assert [c.seeds for c in cells] == [[3, 4, 5, 6, 7]] and cells[0].cfg.seed == 3
+    from ucgr.config import Config
+
+    first, later, final = [0, 1, 2], [3, 4, 5, 6, 7], {}
+
+    def run(name, seeds, **settings):
+        d = tmp_path / name
+        d.mkdir()
+        cfg = Config(env="navix-doorkey", method="crl", **settings)
+        (d / "config.json").write_text(json.dumps({**cfg.to_dict(), "seeds": seeds}))
+        with open(d / "metrics.jsonl", "w") as f:
+            for sd in seeds:
+                final[name, sd] = round(0.01 * sd + 0.001 * len(name), 6)
+                f.write(json.dumps({"seed": sd, "eval": 1, "env_steps": 1000, **{
+                    f"{st}/{m}": final[name, sd] for st in ("easy", "hard")
+                    for m in ("success", "maintenance", "distance")}}) + "\n")
+
+    run("a", first)
+    run("b", later, checkpoint_every=5, keep_checkpoints=3, log="csv", run_dir="elsewhere")
+    apart = {"steps": dict(steps=123_456), "layouts": dict(navix_layouts="fixed", navix_obs="onehot", navix_goal="cell+held"),
+             "goal input": dict(navix_goal_input="onehot"), "obs coding": dict(navix_obs="scaled"),
+             "crl's own": dict(critic_lr=3e-4)}
+    for i, (name, kw) in enumerate(apart.items()):   # seeds of their own: pooled, they would add to a's
+        run(name, [20 + 2 * i, 21 + 2 * i], **kw)
+    run("overlap", [2, 3])   # seed 2 is in a: apart
+    run("mega setting", [8, 9], mega_kde_samples=7)   # a MEGA setting does not concern crl: pooled
+    runs = {r.path.name: r for r in find_runs([tmp_path])}
+    assert sorted(runs) == sorted(["a", "steps", "layouts", "goal input", "obs coding", "crl's own", "overlap"])
+    a = runs["a"]
+    assert [p.name for p in a.pooled] == ["b", "mega setting"]
+    assert sorted({row["seed"] for row in a.rows}) == list(range(10))
+    for i, name in enumerate(apart):
+        assert sorted({row["seed"] for row in runs[name].rows}) == [20 + 2 * i, 21 + 2 * i], name
+        assert not runs[name].pooled, name
+    row = next(r for r in final_metrics(list(runs.values())) if r["run"] == "a")
+    assert row["pooled"] == "b mega setting"
+    want = [final[n, sd] for n, seeds in (("a", first), ("b", later), ("mega setting", [8, 9])) for sd in seeds]
+    assert sorted(float(v) for v in row["success_values"].split()) == pytest.approx(sorted(want))
+
+
 def test_plot_command(tmp_path, capsys):
     rng = np.random.default_rng(1)
     _fake_run(tmp_path, "a", "ucgr", "easy", [0, 1], [10, 20], rng)
