@@ -596,6 +596,82 @@ def test_disk_full_cell_is_stopped_not_failed_and_resumes(two_jobs, tmp_path, mo
     assert _cell_rows(out / name) == _cell_rows(two_jobs[0] / name)
 
 
+def _sweep_with_faults(out, **faults):
+    """`ucgr sweep --jobs 2` of the two cells above in a subprocess, its own process group (a terminal's),
+    with the faults of tests/hooks/sitecustomize.py placed in its workers."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    hooks = Path(__file__).parent / "hooks"
+    env = {**os.environ, **faults, "PYTHONPATH": os.pathsep.join([str(hooks), os.environ.get("PYTHONPATH", "")])}
+    return subprocess.Popen([sys.executable, "-m", "ucgr.cli", "sweep", *_CELLS, "--method", "crl,ucgr", "--jobs", "2",
+                             "--out", str(out), *_set_args(TINY)], env=env, start_new_session=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+CELLS2 = ("pointmaze-u__substate__crl-easy", "pointmaze-u__substate__ucgr")
+
+
+# Slow (about 40 s: four worker processes started): CI keeps the in-process interrupt test above.
+@pytest.mark.slow
+def test_sweep_with_two_jobs_interrupted_then_resumed(two_jobs, tmp_path, capfd):
+    """SIGINT to the sweep's process group (Ctrl-C at a terminal) while both cells are running: the
+    workers write a checkpoint at their next safe point and stop, the sweep waits for them and exits
+    130; the same sweep again resumes both cells from those checkpoints, to the rows of the sweep done
+    in one go."""
+    import os
+    import signal
+    import time
+
+    from ucgr.runs import checkpoint as ckpt
+
+    out = tmp_path / "sw"
+    p = _sweep_with_faults(out, UCGR_TEST_HOLD="1")
+    deadline = time.time() + 180
+    while not all((out / c / "held").exists() for c in CELLS2):
+        assert p.poll() is None, p.communicate()
+        assert time.time() < deadline, "the cells did not both write their first row"
+        time.sleep(0.05)
+    os.killpg(p.pid, signal.SIGINT)
+    stdout, err = p.communicate(timeout=180)
+    assert p.returncode == 130, (stdout, err)
+    assert "Traceback" not in err and err.strip().endswith("ucgr: interrupted"), err
+    assert "stopping: the running cells stop at their next safe point and write a checkpoint there" in stdout + err
+    status = json.loads((out / "status.json").read_text())["cells"]
+    last = {}
+    for c in CELLS2:
+        assert status[c]["state"] == "interrupted", status
+        last[c] = ckpt.latest(out / c / "checkpoints")
+        assert last[c] is not None and ckpt.position(last[c])[0] == 1, c   # written at the stop
+        assert [r["eval"] for r in _cell_rows(out / c)] == [1]
+    capfd.readouterr()
+    cli.main(["sweep", *_CELLS, "--method", "crl,ucgr", "--jobs", "2", "--out", str(out), *_set_args(TINY)])
+    text = capfd.readouterr().out   # the workers' lines too
+    for c in CELLS2:
+        assert f"resumed from {last[c].name}" in text, text
+        assert _cell_rows(out / c) == _cell_rows(two_jobs[0] / c)
+
+
+# A known fault of --jobs N (ProcessPoolExecutor): a worker that dies breaks the pool, which fails
+# every unfinished cell and stops the running ones (they stop with a checkpoint, and a second start
+# resumes them), so today both cells are failed. Strict: it fails once the launcher is mended.
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="a dead worker breaks the whole process pool: every unfinished cell fails")
+def test_sweep_worker_that_dies_fails_its_cell_and_the_other_finishes(two_jobs, tmp_path):
+    """A worker killed mid-cell (SIGKILL after its first row, as an out-of-memory kill): its cell is
+    failed, the other cell finishes with the rows of the sweep done in one go, the sweep exits 1."""
+    out = tmp_path / "sw"
+    p = _sweep_with_faults(out, UCGR_TEST_DIE=CELLS2[0])
+    stdout, err = p.communicate(timeout=300)
+    assert p.returncode == 1, (stdout, err)
+    assert f"1 of 2 cells failed: {CELLS2[0]}" in err, err
+    status = json.loads((out / "status.json").read_text())["cells"]
+    assert status[CELLS2[0]]["state"] == "failed" and status[CELLS2[1]]["state"] == "done", status
+    assert _cell_rows(out / CELLS2[1]) == _cell_rows(two_jobs[0] / CELLS2[1])
+
+
 def test_a_full_disk_stops_the_sweep_and_the_cell_runs_again(tmp_path, monkeypatch, capsys):
     """The other cells would need the same disk: the sweep stops at the stopped cell (exit code 4),
     the cells after it stay pending, and started again it runs them all."""
