@@ -234,3 +234,24 @@ def test_the_layouts_the_docs_train_on_are_valid():
         assert layout.easy and layout.hard, m.name
     snake = Layout.from_text((ROOT / "docs" / "mazes" / "snake.txt").read_text(), "snake")
     assert (len(snake.easy), len(snake.hard), snake.longest_goal_path()) == (24, 11, 25)
+
+
+def test_every_test_in_the_reliability_table_exists():
+    """docs/reliability.md's table of promises names tests (``file.py::name``, then bare names of the
+    same file): each is a test function of that file."""
+    import re
+
+    doc = (ROOT / "docs" / "reliability.md").read_text()
+    table = doc[doc.index("## Each promise beside the test that checks it"):]
+    named = 0
+    for line in table.splitlines():
+        if not line.startswith("| ") or line.count("|") < 3:
+            continue
+        cell, current = line.rsplit("|", 2)[-2], None
+        for ref in re.findall(r"`([\w.]+\.py::)?(test_\w+)", cell):
+            current = ref[0][:-2] if ref[0] else current
+            if current is None:
+                continue
+            assert f"def {ref[1]}(" in (ROOT / "tests" / current).read_text(), (current, ref[1])
+            named += 1
+    assert named >= 40, named

@@ -71,6 +71,17 @@ def test_achieved_control_learns_navix_empty(tmp_path, user_environ):
     assert len(last) == 3 and sum(v >= 0.9 for v in last.values()) >= 2, last
 
 
+# Slow (measured at its first run: see docs/reliability.md): no other test trains mega to an outcome.
+@pytest.mark.slow
+def test_mega_learns_navix_empty(tmp_path, user_environ):
+    """`mega` at the defaults, three seeds vmapped: at least two end at success >= 0.9 on navix-empty
+    within 80k steps per seed (the budget of the achieved-goal control above)."""
+    rows = train(tmp_path, user_environ, seeds=3, env="navix-empty", method="mega", steps=80_000, num_evals=2,
+                 eval_episodes=16)
+    last = {r["seed"]: r["easy/success"] for r in rows if r["eval"] == 2}
+    assert len(last) == 3 and sum(v >= 0.9 for v in last.values()) >= 2, last
+
+
 # Slow (about 40 min on 2 shared cores): the one random-layout check (benchmarks/data/learning-checks.md).
 @pytest.mark.slow
 def test_crl_learns_doorkey_5x5_on_layouts_it_never_saw(tmp_path, user_environ):

@@ -172,6 +172,28 @@ def test_signal_between_evaluations_then_resume_equals_the_run_in_one_go(sig, re
     assert _rows(d) == _rows(reference)
 
 
+# Slow (three runs compiled with XLA's optimisations on, as a user's are): the tests above compile quickly.
+@pytest.mark.slow
+def test_resume_is_exact_without_the_quick_compile_variables(tmp_path, user_environ):
+    """As a user runs (this session's quick-compile variables left out): SIGINT after the first
+    evaluation, then --resume, gives the rows of the run done in one go."""
+    whole, d = tmp_path / "whole", tmp_path / "run"
+    done = _ucgr([*SIG_ARGS, "--run-dir", str(whole)], env=user_environ)
+    assert done.returncode == 0, done.stderr
+    p = subprocess.Popen([sys.executable, "-m", "ucgr.cli", "train", "--quiet", *SIG_ARGS, "--run-dir", str(d)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=user_environ,
+                         preexec_fn=default_sigint)
+    _wait(lambda: _whole_rows(d) >= 1, p, "the first metrics row", timeout=600)
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=300)
+    assert p.returncode == 130 and "checkpoint ckpt_" in err, err
+    resumed = subprocess.run([sys.executable, "-m", "ucgr.cli", "train", "--resume", str(d)], capture_output=True,
+                             text=True, env=user_environ)
+    assert resumed.returncode == 0 and "resumed from ckpt_" in resumed.stdout, resumed.stderr
+    assert max(r["eval"] for r in _rows(d)) == SIG["num_evals"]
+    assert _rows(d) == _rows(whole)
+
+
 def test_sigkill_then_resume_equals_the_run_in_one_go(reference, tmp_path, capsys):
     d = tmp_path / "run"
     p = subprocess.Popen([sys.executable, "-m", "ucgr.cli", "train", "--quiet", *SIG_ARGS, "--run-dir", str(d)],

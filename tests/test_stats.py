@@ -204,3 +204,59 @@ def test_the_final_table_prints_no_interval_under_eight_seeds(tmp_path):
     assert pairs[("ucgr", "mega")][8].strip() == "reproduced" and "[" in pairs[("ucgr", "mega")][6]
     assert pairs[("ucgr", "crl")][8].strip() == stats.FEW and pairs[("ucgr", "crl")][6].strip().endswith(" —")
     assert stats.RULE in md.read_text()
+
+
+def _exact_bootstrap(x, estimator):
+    """The bootstrap distribution of ``estimator`` over ``x``, exact: every multiset of len(x) draws
+    with its multinomial probability. Returns (values, probabilities), sorted by value."""
+    from itertools import combinations_with_replacement
+    from math import factorial, prod
+
+    x = np.asarray(x, float)
+    n, vals, probs = len(x), [], []
+    for pick in combinations_with_replacement(range(n), n):
+        counts = np.bincount(pick, minlength=n)
+        vals.append(estimator(np.repeat(x, counts)))
+        probs.append(factorial(n) / prod(factorial(int(c)) for c in counts) / n ** n)
+    order = np.argsort(vals, kind="stable")
+    return np.asarray(vals)[order], np.asarray(probs)[order]
+
+
+def _quantile(vals, probs, q):
+    return float(vals[np.searchsorted(np.cumsum(probs), q - 1e-12)])
+
+
+SAMPLES = {"bimodal with ties": [0, 0, 0, 1, 1, 1, 1, 0.75], "continuous": [0.12, 0.55, 0.31, 0.9, 0.47, 0.05, 0.66, 0.8],
+           "one outlier": [0.5, 0.52, 0.49, 0.51, 0.5, 0.48, 0.53, 0.0]}
+
+
+@pytest.mark.parametrize("name", list(SAMPLES))
+@pytest.mark.parametrize("estimator", ["iqm", "mean"])
+def test_bootstrap_interval_against_the_exact_bootstrap_and_scipys_percentile_method(name, estimator):
+    """8 seeds: the interval's ends lie where the exact bootstrap distribution (every resample,
+    enumerated) puts its 2.5% and 97.5% quantiles, within the Monte-Carlo error of 10,000 resamples
+    (a quantile level off by 0.6 points, 4 standard errors); so do scipy.stats.bootstrap's
+    (percentile method), the independent reference."""
+    x, est = SAMPLES[name], stats.ESTIMATORS[estimator]
+    vals, probs = _exact_bootstrap(x, est)
+    ref = sps.bootstrap((np.asarray(x, float),), lambda a, axis=-1: np.apply_along_axis(est, axis, a)
+                        if estimator == "iqm" else np.mean(a, axis=axis), method="percentile", n_resamples=10_000,
+                        confidence_level=0.95, random_state=np.random.default_rng(1)).confidence_interval
+    for lo, hi in (stats.bootstrap_ci(x, est), (ref.low, ref.high)):
+        assert _quantile(vals, probs, 0.019) <= lo <= _quantile(vals, probs, 0.031), (lo, name)
+        assert _quantile(vals, probs, 0.969) <= hi <= _quantile(vals, probs, 0.981), (hi, name)
+
+
+@pytest.mark.parametrize("x,y", [([1, 1, 0.5, 0, 0, 1], [0, 0, 0.5, 1, 0, 0]),
+                                 ([0, 0, 0, 0, 1, 1, 1, 1], [0, 0, 0, 0, 0, 0, 0, 0]),
+                                 ([0.5, 0.5, 0.25, 1], [0.5, 0.25, 0.25, 0, 0.5])])
+def test_permutation_p_with_ties_is_scipys_exact_permutation_test(x, y):
+    """Ties counted half (U = #(x > y) + #(x = y) / 2), both tails, against
+    scipy.stats.permutation_test of that statistic over every split (independent samples)."""
+    u = lambda a, b, axis=-1: ((a[..., :, None] > b[..., None, :]).sum((-2, -1))   # noqa: E731
+                               + 0.5 * (a[..., :, None] == b[..., None, :]).sum((-2, -1)))
+    for alt in ("greater", "less"):
+        ref = sps.permutation_test((np.asarray(x, float), np.asarray(y, float)), u, permutation_type="independent",
+                                   alternative=alt, n_resamples=np.inf, vectorized=True)
+        assert stats.permutation_method(len(x), len(y)) == "exact"
+        assert stats.permutation_p(x, y, alt) == pytest.approx(ref.pvalue, abs=1e-12), alt

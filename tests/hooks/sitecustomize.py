@@ -5,7 +5,9 @@ metrics rows of its first evaluation, in the cell's own (worker) process.
 - ``UCGR_TEST_HOLD``: every cell then waits (up to 120 s) until its run has been asked to stop (the
   run's SIGTERM handler has seen a signal), after writing ``held`` in its folder: a test can signal
   the sweep while every cell is inside its run.
-- ``UCGR_TEST_DIE``: the cell of that name kills its own process (SIGKILL), as an OOM kill would.
+- ``UCGR_TEST_DIE``: the cell of that name kills its own process (SIGKILL), as an OOM kill would;
+  every other cell waits for that (a file ``dying`` in the sweep folder) and a second more, so the
+  death happens while it is still running.
 """
 
 import os
@@ -26,7 +28,13 @@ if _hold or _die:
             return
         cell = self.jsonl_path.parent
         if _die and cell.name == _die:
+            (cell.parent / "dying").write_text(cell.name)
             os.kill(os.getpid(), signal.SIGKILL)
+        if _die:
+            deadline = time.time() + 120
+            while not (cell.parent / "dying").exists() and time.time() < deadline:
+                time.sleep(0.01)
+            time.sleep(1.0)
         if _hold:
             (cell / "held").write_text(str(os.getpid()))
             deadline = time.time() + 120
