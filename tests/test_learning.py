@@ -71,7 +71,7 @@ def test_achieved_control_learns_navix_empty(tmp_path, user_environ):
     assert len(last) == 3 and sum(v >= 0.9 for v in last.values()) >= 2, last
 
 
-# Slow (measured at its first run: see docs/reliability.md): no other test trains mega to an outcome.
+# Slow (114 s on the 2 shared cores): no other test trains mega to a learning outcome.
 @pytest.mark.slow
 def test_mega_learns_navix_empty(tmp_path, user_environ):
     """`mega` at the defaults, three seeds vmapped: at least two end at success >= 0.9 on navix-empty

@@ -614,7 +614,8 @@ def _sweep_with_faults(out, **faults):
 CELLS2 = ("pointmaze-u__substate__crl-easy", "pointmaze-u__substate__ucgr")
 
 
-# Slow (about 40 s: four worker processes started): CI keeps the in-process interrupt test above.
+# Slow (26 s beside the 25 s of its fixture: four worker processes started): CI keeps the in-process
+# interrupt test above.
 @pytest.mark.slow
 def test_sweep_with_two_jobs_interrupted_then_resumed(two_jobs, tmp_path, capfd):
     """SIGINT to the sweep's process group (Ctrl-C at a terminal) while both cells are running: the
