@@ -58,7 +58,7 @@ def test_navix_empty_three_seeds_at_the_defaults(tmp_path, user_environ, method)
     assert len(last) == 3 and sum(v >= 0.9 for v in last.values()) >= 2, last
 
 
-# Slow (about 200 s beside the suite): CI keeps ucgr's Navix check and crl's point-maze one within 10 minutes.
+# Slow (about 200 s beside the suite): CI keeps one learning check, ucgr's on navix-empty, within 10 minutes.
 @pytest.mark.slow
 def test_achieved_control_learns_navix_empty(tmp_path, user_environ):
     """The control (uniform achieved goals), three seeds vmapped at the defaults: at least two end at
@@ -66,6 +66,17 @@ def test_achieved_control_learns_navix_empty(tmp_path, user_environ):
     seeds 10-12 at 1.00, 1.00 and 0.375 (a uniform achieved goal reaches the far corner later on some
     seeds than MinLSE's)."""
     rows = train(tmp_path, user_environ, seeds=3, env="navix-empty", method="achieved", steps=80_000, num_evals=2,
+                 eval_episodes=16)
+    last = {r["seed"]: r["easy/success"] for r in rows if r["eval"] == 2}
+    assert len(last) == 3 and sum(v >= 0.9 for v in last.values()) >= 2, last
+
+
+# Slow (114 s on the 2 shared cores): no other test trains mega to a learning outcome.
+@pytest.mark.slow
+def test_mega_learns_navix_empty(tmp_path, user_environ):
+    """`mega` at the defaults, three seeds vmapped: at least two end at success >= 0.9 on navix-empty
+    within 80k steps per seed (the budget of the achieved-goal control above)."""
+    rows = train(tmp_path, user_environ, seeds=3, env="navix-empty", method="mega", steps=80_000, num_evals=2,
                  eval_episodes=16)
     last = {r["seed"]: r["easy/success"] for r in rows if r["eval"] == 2}
     assert len(last) == 3 and sum(v >= 0.9 for v in last.values()) >= 2, last
@@ -99,7 +110,6 @@ def test_crl_moves_the_ant_toward_the_easy_goals(tmp_path, user_environ):
     (about 30 minutes here): every seed's mean x-y distance to the easy goals is at least 0.7 m below
     a standing ant's (8.2 m: the ant stays near its start), and some easy goal is reached. At 2M the
     5M runs in docs/figures/antmaze-u-5m (one seed each) were at 6.38 m (crl) and 6.60 m (ucgr)."""
-    pytest.importorskip("brax")
     import numpy as np
 
     from ucgr.envs import make

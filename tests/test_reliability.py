@@ -113,19 +113,31 @@ def _copy(reference, tmp_path, keep_until: int):
 # interruptions: the resumed run's rows are the uninterrupted run's
 
 def test_resume_is_bit_exact(tiny_cfg, tmp_path):
+    """A run stopped after its second checkpoint (evaluation 2 of 4) and resumed writes the rows and
+    the summary of the run done in one go: evaluations 3 and 4 are trained again from the checkpoint
+    (the rows a stopped run had written after it, here replaced by wrong values, are cut and rewritten)."""
     cfg = tiny_cfg.replace(method="mega", num_evals=4, steps=256 + 4 * 3 * 128, keep_checkpoints=10)
     run(cfg, progress=False, run_dir=tmp_path / "whole")
-    # The same run stopped after its second checkpoint (evaluation 2) and resumed.
+    # The run as a stop after evaluation 3 could leave it: checkpoints up to evaluation 2, rows of
+    # evaluation 3 (here wrong: a resume that kept them, or trained nothing, shows them), no summary.
     part = tmp_path / "part"
-    run(cfg.replace(num_evals=4), progress=False, run_dir=part)
+    shutil.copytree(tmp_path / "whole", part)
     from ucgr.runs import checkpoint as ckpt
 
     for p in ckpt.all_checkpoints(part / "checkpoints"):
         if not p.name.startswith("ckpt_00002"):
             p.unlink()
+    (part / "summary.json").unlink()
+    rows = [json.loads(line) for line in (part / "metrics.jsonl").read_text().splitlines()]
+    (part / "metrics.jsonl").write_text("".join(json.dumps({**r, "easy/success": -1.0} if r["eval"] == 3 else r) + "\n"
+                                                for r in rows if r["eval"] <= 3))
     res = run(cfg, progress=False, run_dir=part, resume=True)
-    assert len(res.rows) == 4
+    assert [r["eval"] for r in res.rows] == [1, 2, 3, 4]
+    assert json.loads((part / "resumes.jsonl").read_text().splitlines()[-1])["checkpoint"] == "ckpt_00002_000.npz"
     assert _rows(tmp_path / "whole") == _rows(part)
+    summary = lambda d: {k: v for k, v in json.loads((d / "summary.json").read_text()).items()   # noqa: E731
+                         if k not in ("wall_time", "time_to_first_update", "steps_per_sec")}
+    assert summary(part) == summary(tmp_path / "whole")
 
 
 def default_sigint():
@@ -160,6 +172,28 @@ def test_signal_between_evaluations_then_resume_equals_the_run_in_one_go(sig, re
     assert _rows(d) == _rows(reference)
 
 
+# Slow (three runs compiled with XLA's optimisations on, as a user's are): the tests above compile quickly.
+@pytest.mark.slow
+def test_resume_is_exact_without_the_quick_compile_variables(tmp_path, user_environ):
+    """As a user runs (this session's quick-compile variables left out): SIGINT after the first
+    evaluation, then --resume, gives the rows of the run done in one go."""
+    whole, d = tmp_path / "whole", tmp_path / "run"
+    done = _ucgr([*SIG_ARGS, "--run-dir", str(whole)], env=user_environ)
+    assert done.returncode == 0, done.stderr
+    p = subprocess.Popen([sys.executable, "-m", "ucgr.cli", "train", "--quiet", *SIG_ARGS, "--run-dir", str(d)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=user_environ,
+                         preexec_fn=default_sigint)
+    _wait(lambda: _whole_rows(d) >= 1, p, "the first metrics row", timeout=600)
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=300)
+    assert p.returncode == 130 and "checkpoint ckpt_" in err, err
+    resumed = subprocess.run([sys.executable, "-m", "ucgr.cli", "train", "--resume", str(d)], capture_output=True,
+                             text=True, env=user_environ)
+    assert resumed.returncode == 0 and "resumed from ckpt_" in resumed.stdout, resumed.stderr
+    assert max(r["eval"] for r in _rows(d)) == SIG["num_evals"]
+    assert _rows(d) == _rows(whole)
+
+
 def test_sigkill_then_resume_equals_the_run_in_one_go(reference, tmp_path, capsys):
     d = tmp_path / "run"
     p = subprocess.Popen([sys.executable, "-m", "ucgr.cli", "train", "--quiet", *SIG_ARGS, "--run-dir", str(d)],
@@ -174,6 +208,9 @@ def test_sigkill_then_resume_equals_the_run_in_one_go(reference, tmp_path, capsy
     lines = (d / "metrics.csv").read_text().splitlines()
     assert all(len(x.split(",")) == len(lines[0].split(",")) for x in lines)
     last = sorted(p.name for p in (d / "checkpoints").glob("*.npz"))[-1]
+    # a checkpoint the kill cut short, named after the newest (the run may have left one itself)
+    torn = d / "checkpoints" / f"ckpt_{SIG['num_evals'] - 1:05d}_000.npz.tmp"
+    torn.write_bytes(b"PK\x03\x04 cut short")
     capsys.readouterr()
     _train("--resume", str(d))
     m = re.search(r"resumed from (ckpt_(\d{5})_000\.npz)", capsys.readouterr().out)
@@ -440,6 +477,32 @@ def test_checkpoint_settings_and_allow_change(reference, tmp_path, monkeypatch, 
     last = json.loads((d / "resumes.jsonl").read_text().splitlines()[-1])
     assert last["checkpoint"] == "ckpt_00002_000.npz" and last["changed"] == {"checkpoint_every": [2, 3],
                                                                               "keep_checkpoints": [10, 1]}
+
+
+def test_resume_of_what_cannot_be_resumed_is_one_line_exit_2(reference, tmp_path, capsys):
+    """--resume on a folder that is not a run, on a run with no checkpoint, and on a checkpoint of
+    another configuration (the run's config.json says hidden 64, its checkpoints hold 32): exit 2,
+    the documented line, nothing trained or written."""
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert _exit_code("--resume", str(empty)) == 2
+    assert capsys.readouterr().err.strip() == f"ucgr: error: cannot resume: no config.json in {empty}"
+    assert list(empty.iterdir()) == []
+    nock = _copy(reference, tmp_path / "nock", keep_until=4)
+    shutil.rmtree(nock / "checkpoints")
+    rows = (nock / "metrics.jsonl").read_text()
+    assert _exit_code("--resume", str(nock)) == 2
+    assert capsys.readouterr().err.strip() == f"ucgr: error: nothing to resume: no checkpoint in {nock / 'checkpoints'}"
+    other = _copy(reference, tmp_path / "other", keep_until=4)
+    config = json.loads((other / "config.json").read_text())
+    assert config["hidden"] == 32
+    (other / "config.json").write_text(json.dumps({**config, "hidden": 64}))
+    assert _exit_code("--resume", str(other)) == 2
+    err = capsys.readouterr().err.strip()
+    assert re.fullmatch(r"ucgr: error: checkpoint ckpt_00004_000\.npz does not fit this configuration \(an array "
+                        r"of shape \([\d, ]+\) where \([\d, ]+\) is expected\)", err), err
+    assert (nock / "metrics.jsonl").read_text() == rows == (other / "metrics.jsonl").read_text()
+    assert not (other / "resumes.jsonl").exists() or "ckpt" not in (other / "resumes.jsonl").read_text()
 
 
 def test_yaml_and_json_config_files(reference, tmp_path, monkeypatch):

@@ -67,15 +67,23 @@ def test_navix_suite_one_crl_cell_per_task():
         assert all(_shared(c.cfg) == _shared(group[0].cfg) for c in group)
 
 
-def test_antmaze_suites_listed_and_checked_only_when_the_task_exists():
+def test_antmaze_suites_listed_and_checked_only_when_the_task_exists(monkeypatch):
+    """The ant suites are listed without checking their tasks; checked, they are built where the ant
+    task exists (here: Brax is a dependency) and refused in one line where it does not."""
+    from ucgr.envs import registry
+
     for name, goal in (("antmaze-substate", "substate"), ("antmaze-full", "full")):
         cells, _ = sw.suite_cells(name, "paper", check=False)
         assert len(cells) == 3 * 5 and {c.cfg.goal for c in cells} == {goal}
-        if sw.task_available("antmaze-u"):
+        checked, _ = sw.suite_cells(name, "smoke")
+        assert [c.name for c in checked] == [c.name for c in sw.suite_cells(name, "smoke", check=False)[0]]
+    real = registry.known
+    monkeypatch.setattr(registry, "known", lambda env: not env.startswith("antmaze") and real(env))
+    for name in ("antmaze-substate", "antmaze-full"):
+        assert len(sw.suite_cells(name, "paper", check=False)[0]) == 15   # listed still
+        with pytest.raises(ConfigError, match=r"^task antmaze-big is not available in this build "
+                                              r"\(nor antmaze-hardest, antmaze-u\)$"):
             sw.suite_cells(name, "smoke")
-        else:
-            with pytest.raises(ConfigError, match="not available"):
-                sw.suite_cells(name, "smoke")
 
 
 def test_explicit_grid_and_set_lists():
@@ -221,7 +229,6 @@ def _fake_run(root, name, method, desired, seeds, steps, rng, env="pointmaze-u",
 
 
 def test_plot_mean_and_std_match_numpy(tmp_path):
-    from ucgr.report import stats
     from ucgr.report.cells import find_runs
     from ucgr.report.plots import draw_figure, report
 
@@ -251,7 +258,10 @@ def test_plot_mean_and_std_match_numpy(tmp_path):
                 lo, hi = vals.mean(1) - vals.std(1), vals.mean(1) + vals.std(1)
                 if metric != "distance":
                     lo, hi = np.clip(lo, 0, 1), np.clip(hi, 0, 1)
-                ci = np.array([stats.bootstrap_ci(v) for v in vals])
+                # the IQM's 95% percentile bootstrap interval, worked out by hand: the IQM of 3 seeds is
+                # their mean, and a resample of all three the lowest (or the highest) seed has probability
+                # 1/27 = 3.7% > 2.5%: the interval runs from the lowest seed to the highest
+                ci = np.stack([vals.min(1), vals.max(1)], 1)
                 for b, (want_lo, want_hi) in ((band, (lo, hi)), (iqm_band, (ci[:, 0], ci[:, 1]))):
                     verts = b.get_paths()[0].vertices
                     for x, a, c in zip(steps, want_lo, want_hi):
@@ -275,6 +285,55 @@ def test_plot_mean_and_std_match_numpy(tmp_path):
     assert np.isclose(float(r["success_std"]), final.std(), rtol=1e-5)
     md = (tmp_path / "fig" / "final.md").read_text()
     assert f"{final.mean():.3f} ± {final.std():.3f}" in md
+
+
+def test_first_seed_cells_pool_with_the_earlier_seeds_and_only_theirs(tmp_path):
+    """--first-seed 3 plans seeds 3, 4, ... (the run's seed setting the first of them); the report
+    pools run folders of one configuration on disjoint seeds into one cell (3 + 5 seeds: the 8 of a
+    verdict), whatever their bookkeeping settings (checkpoints, log, run folder), and keeps apart a
+    folder that differs in one setting of what was trained (steps, layouts, goal input, observation
+    coding, a setting of the method's own) or shares a seed."""
+    from ucgr.report.cells import final_metrics, find_runs
+
+    cells = sw.expand(["navix-doorkey"], ["crl"], ["substate"], 5, {}, seed0=3)
+    assert [c.seeds for c in cells] == [[3, 4, 5, 6, 7]] and cells[0].cfg.seed == 3
+    from ucgr.config import Config
+
+    first, later, final = [0, 1, 2], [3, 4, 5, 6, 7], {}
+
+    def run(name, seeds, **settings):
+        d = tmp_path / name
+        d.mkdir()
+        cfg = Config(env="navix-doorkey", method="crl", **settings)
+        (d / "config.json").write_text(json.dumps({**cfg.to_dict(), "seeds": seeds}))
+        with open(d / "metrics.jsonl", "w") as f:
+            for sd in seeds:
+                final[name, sd] = round(0.01 * sd + 0.001 * len(name), 6)
+                f.write(json.dumps({"seed": sd, "eval": 1, "env_steps": 1000, **{
+                    f"{st}/{m}": final[name, sd] for st in ("easy", "hard")
+                    for m in ("success", "maintenance", "distance")}}) + "\n")
+
+    run("a", first)
+    run("b", later, checkpoint_every=5, keep_checkpoints=3, log="csv", run_dir="elsewhere")
+    apart = {"steps": dict(steps=123_456), "layouts": dict(navix_layouts="fixed", navix_obs="onehot", navix_goal="cell+held"),
+             "goal input": dict(navix_goal_input="onehot"), "obs coding": dict(navix_obs="scaled"),
+             "crl's own": dict(critic_lr=3e-4)}
+    for i, (name, kw) in enumerate(apart.items()):   # seeds of their own: pooled, they would add to a's
+        run(name, [20 + 2 * i, 21 + 2 * i], **kw)
+    run("overlap", [2, 3])   # seed 2 is in a: apart
+    run("mega setting", [8, 9], mega_kde_samples=7)   # a MEGA setting does not concern crl: pooled
+    runs = {r.path.name: r for r in find_runs([tmp_path])}
+    assert sorted(runs) == sorted(["a", "steps", "layouts", "goal input", "obs coding", "crl's own", "overlap"])
+    a = runs["a"]
+    assert [p.name for p in a.pooled] == ["b", "mega setting"]
+    assert sorted({row["seed"] for row in a.rows}) == list(range(10))
+    for i, name in enumerate(apart):
+        assert sorted({row["seed"] for row in runs[name].rows}) == [20 + 2 * i, 21 + 2 * i], name
+        assert not runs[name].pooled, name
+    row = next(r for r in final_metrics(list(runs.values())) if r["run"] == "a")
+    assert row["pooled"] == "b mega setting"
+    want = [final[n, sd] for n, seeds in (("a", first), ("b", later), ("mega setting", [8, 9])) for sd in seeds]
+    assert sorted(float(v) for v in row["success_values"].split()) == pytest.approx(sorted(want))
 
 
 def test_plot_command(tmp_path, capsys):
@@ -535,6 +594,83 @@ def test_disk_full_cell_is_stopped_not_failed_and_resumes(two_jobs, tmp_path, mo
     assert f"[1/1] resume {name}" in capsys.readouterr().out
     assert (out / name / sw.DONE).is_file()
     assert _cell_rows(out / name) == _cell_rows(two_jobs[0] / name)
+
+
+def _sweep_with_faults(out, **faults):
+    """`ucgr sweep --jobs 2` of the two cells above in a subprocess, its own process group (a terminal's),
+    with the faults of tests/hooks/sitecustomize.py placed in its workers."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    hooks = Path(__file__).parent / "hooks"
+    env = {**os.environ, **faults, "PYTHONPATH": os.pathsep.join([str(hooks), os.environ.get("PYTHONPATH", "")])}
+    return subprocess.Popen([sys.executable, "-m", "ucgr.cli", "sweep", *_CELLS, "--method", "crl,ucgr", "--jobs", "2",
+                             "--out", str(out), *_set_args(TINY)], env=env, start_new_session=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+CELLS2 = ("pointmaze-u__substate__crl-easy", "pointmaze-u__substate__ucgr")
+
+
+# Slow (26 s beside the 25 s of its fixture: four worker processes started): CI keeps the in-process
+# interrupt test above.
+@pytest.mark.slow
+def test_sweep_with_two_jobs_interrupted_then_resumed(two_jobs, tmp_path, capfd):
+    """SIGINT to the sweep's process group (Ctrl-C at a terminal) while both cells are running: the
+    workers write a checkpoint at their next safe point and stop, the sweep waits for them and exits
+    130; the same sweep again resumes both cells from those checkpoints, to the rows of the sweep done
+    in one go."""
+    import os
+    import signal
+    import time
+
+    from ucgr.runs import checkpoint as ckpt
+
+    out = tmp_path / "sw"
+    p = _sweep_with_faults(out, UCGR_TEST_HOLD="1")
+    deadline = time.time() + 180
+    while not all((out / c / "held").exists() for c in CELLS2):
+        assert p.poll() is None, p.communicate()
+        assert time.time() < deadline, "the cells did not both write their first row"
+        time.sleep(0.05)
+    os.killpg(p.pid, signal.SIGINT)
+    stdout, err = p.communicate(timeout=180)
+    assert p.returncode == 130, (stdout, err)
+    assert "Traceback" not in err and err.strip().endswith("ucgr: interrupted"), err
+    assert "stopping: the running cells stop at their next safe point and write a checkpoint there" in stdout + err
+    status = json.loads((out / "status.json").read_text())["cells"]
+    last = {}
+    for c in CELLS2:
+        assert status[c]["state"] == "interrupted", status
+        last[c] = ckpt.latest(out / c / "checkpoints")
+        assert last[c] is not None and ckpt.position(last[c])[0] == 1, c   # written at the stop
+        assert [r["eval"] for r in _cell_rows(out / c)] == [1]
+    capfd.readouterr()
+    cli.main(["sweep", *_CELLS, "--method", "crl,ucgr", "--jobs", "2", "--out", str(out), *_set_args(TINY)])
+    text = capfd.readouterr().out   # the workers' lines too
+    for c in CELLS2:
+        assert f"resumed from {last[c].name}" in text, text
+        assert _cell_rows(out / c) == _cell_rows(two_jobs[0] / c)
+
+
+# A known fault of --jobs N (ProcessPoolExecutor): a worker that dies breaks the pool, which fails
+# every unfinished cell and stops the running ones (they stop with a checkpoint, and a second start
+# resumes them), so today both cells are failed. Strict: it fails once the launcher is mended.
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="a dead worker breaks the whole process pool: every unfinished cell fails")
+def test_sweep_worker_that_dies_fails_its_cell_and_the_other_finishes(two_jobs, tmp_path):
+    """A worker killed mid-cell (SIGKILL after its first row, as an out-of-memory kill): its cell is
+    failed, the other cell finishes with the rows of the sweep done in one go, the sweep exits 1."""
+    out = tmp_path / "sw"
+    p = _sweep_with_faults(out, UCGR_TEST_DIE=CELLS2[0])
+    stdout, err = p.communicate(timeout=300)
+    assert p.returncode == 1, (stdout, err)
+    assert f"1 of 2 cells failed: {CELLS2[0]}" in err, err
+    status = json.loads((out / "status.json").read_text())["cells"]
+    assert status[CELLS2[0]]["state"] == "failed" and status[CELLS2[1]]["state"] == "done", status
+    assert _cell_rows(out / CELLS2[1]) == _cell_rows(two_jobs[0] / CELLS2[1])
 
 
 def test_a_full_disk_stops_the_sweep_and_the_cell_runs_again(tmp_path, monkeypatch, capsys):
