@@ -123,3 +123,18 @@ def test_navix_buffer_stores_uint8_and_trains_as_float32():
         grads[compact] = (c_grad, a_grad)
     for a, b in zip(jax.tree.leaves(grads[True]), jax.tree.leaves(grads[False])):
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-7)
+
+
+def test_final_pairs_carry_the_last_goal_of_their_own_episode():
+    """JaxGCRL's UCGR candidates (``ucgr_candidates=final``): each sampled pair's goal is the last
+    stored achieved goal of the pair's own episode in its own env, never a later episode's."""
+    lens = [5, 7]
+    buf = _filled(lens)
+    b = replay.sample_final(buf, jax.random.PRNGKey(0), 512)
+    env, t = np.asarray(b.obs[:, 0]).astype(int), np.asarray(b.obs[:, 1]).astype(int)
+    g_env, g_t = np.asarray(b.goal[:, 0]).astype(int), np.asarray(b.goal[:, 1]).astype(int)
+    assert (g_env == env).all()
+    last = np.array([(t_ // lens[e] + 1) * lens[e] for e, t_ in zip(env, t)])   # goal(s_t') of its last step t'
+    stored = int(buf.count)
+    assert (g_t == np.minimum(last, stored)).all()
+    assert len(np.unique(g_t)) > 5     # many episodes' ends, not one

@@ -282,3 +282,35 @@ def test_achieved_commands_buffer_goals_uniformly():
         assert np.all(g[:, 0] == g[:, 1]) and set(np.unique(g[:, 0])) <= set(range(8))
         counts += np.bincount(g[:, 0].astype(int), minlength=8)
     np.testing.assert_allclose(counts / counts.sum(), 1 / 8, atol=0.02)
+
+
+def test_ucgr_final_candidates_are_episode_ends_scored_by_their_pairs_and_one_goal_for_all():
+    """``ucgr_candidates=final`` (JaxGCRL's UCGRGoalProposal): 100 pairs from the buffer, each
+    one's episode's last achieved goal a candidate, scored by MinLSE over those pairs; every env
+    commands the one argmin."""
+    from ucgr import envs
+    from ucgr.config import Config
+    from ucgr.crl.learner import Learner
+    from ucgr.goals import RefreshContext, minlse
+
+    E, T, L = 4, 40, 10          # 4 envs, 40 steps, episodes of 10 steps
+    obs = jax.random.uniform(jax.random.PRNGKey(0), (T, E, 4), minval=0.0, maxval=3.0)
+    goal = obs[..., :2]
+    eid = jnp.broadcast_to((jnp.arange(T) // L)[:, None], (T, E)).astype(jnp.int32)
+    buf = replay.insert(replay.init(T, E, 4, 2, 2, False), obs, jnp.zeros((T, E, 2)), goal, eid)
+    cfg = Config(method="ucgr", ucgr_candidates="final", num_envs=8, batch_size=32, hidden=16, repr_dim=8)
+    task = envs.make("pointmaze-u")
+    learner = Learner(cfg, task)
+    strat = minlse.make(cfg, task, learner)
+    ls = learner.init(jax.random.PRNGKey(1))
+    state = strat.init(jax.random.PRNGKey(0), jnp.zeros((4, 2)))
+    state = jax.jit(strat.refresh)(state, RefreshContext(ls, buf, None, None), jax.random.PRNGKey(2), 0)
+    cand = np.asarray(state.goals)
+    assert cand.shape == (minlse.FINAL_PAIRS, 2)
+    ends = np.asarray(goal[L - 1::L]).reshape(-1, 2)          # every episode's last achieved goal
+    assert all(np.isclose(ends, g).all(1).any() for g in cand)
+    g_repr = learner.encode_g(ls.critic, jnp.asarray(cand))
+    np.testing.assert_allclose(np.asarray(state.scores),
+                               np.asarray(minlse.minlse_scores(state.sa_repr, g_repr, cfg.energy)), rtol=1e-5)
+    chosen = np.asarray(strat.propose(state, jax.random.PRNGKey(3), 8))
+    assert (chosen == cand[np.argmin(np.asarray(state.scores))]).all()

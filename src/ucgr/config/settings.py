@@ -19,7 +19,7 @@ from ucgr.envs.spec import (ANT_PIPELINES, GOAL_SPACES, NAVIX_GOAL_INPUTS, NAVIX
 METHODS = ("ucgr", "crl", "mega", "achieved")
 ENERGIES = ("l2", "dot")
 EVAL_SETS = ("easy", "hard")
-UCGR_CANDIDATES = ("batch", "buffer")
+UCGR_CANDIDATES = ("batch", "buffer", "final")
 UCGR_ROWS = ("batch", "start")
 SA_ENCODERS = ("concat", "heads")
 ON_REACH = ("stay", "explore", "next")
@@ -116,7 +116,9 @@ class Config:
     stagger: bool = _s(False, "first episodes of random lengths, so the envs' time limits (and goal choices) are "
                        "spread over time instead of all at once")
     # --- goal strategies --------------------------------------------------------------------
-    ucgr_candidates: str = _s("batch", "ucgr: score the last critic batch's positives, or a fresh buffer sample", choices=UCGR_CANDIDATES)
+    ucgr_candidates: str = _s("batch", "ucgr: score the last critic batch's positives, a fresh buffer sample, or "
+                              "as JaxGCRL's UCGRGoalProposal: the final goals of 100 sampled pairs' episodes, "
+                              "scored by those pairs, one argmin for every env", choices=UCGR_CANDIDATES)
     ucgr_rows: str = _s("batch", "ucgr: the rows MinLSE's logsumexp runs over: the critic batch's state-action pairs "
                         "(eq. 8), or the task's start states with every (discrete) or uniform random actions "
                         "(docs/minlse.md)", choices=UCGR_ROWS)

@@ -133,10 +133,23 @@ def sample(buf: Buffer, key, batch_size: int, gamma: float) -> Batch:
                  goal=_decode(buf.next_goal[pg, env], buf.goal_levels))
 
 
-def _uniform(buf: Buffer, key, n: int):
+def sample_final(buf: Buffer, key, n: int) -> Batch:
+    """n uniform transitions, each with the last stored achieved goal of its own episode (JaxGCRL's
+    UCGR candidates: the final states of the sampled pairs' trajectories)."""
+    p_t, env = _uniform_logical(buf, key, n)
+    p, pg = _physical(buf, p_t), _physical(buf, episode_last(buf, env, p_t))
+    return Batch(obs=_decode(buf.obs[p, env], buf.obs_levels), action=buf.action[p, env],
+                 goal=_decode(buf.next_goal[pg, env], buf.goal_levels))
+
+
+def _uniform_logical(buf: Buffer, key, n: int):
     k_env, k_t = jax.random.split(key)
     env = jax.random.randint(k_env, (n,), 0, buf.obs.shape[1])
-    t = jax.random.randint(k_t, (n,), 0, buf.count)
+    return jax.random.randint(k_t, (n,), 0, buf.count), env
+
+
+def _uniform(buf: Buffer, key, n: int):
+    t, env = _uniform_logical(buf, key, n)
     return _physical(buf, t), env
 
 

@@ -6,7 +6,10 @@ from the agent's experience. The agent commands the argmin: the least reachable 
 By default the candidates are the positive goals of the critic batch the update just used, and
 their scores are that batch's logits-matrix columns, so selection costs no extra forward pass.
 With ``ucgr_candidates=buffer`` the candidates are a fresh uniform sample of achieved goals from
-the buffer, scored against the same batch's phi(s, a).
+the buffer, scored against the same batch's phi(s, a). ``ucgr_candidates=final`` draws them as
+JaxGCRL's ``UCGRGoalProposal`` does: ``FINAL_PAIRS`` state-action pairs from the buffer, the last
+achieved goal of each one's episode a candidate, scored over those pairs, and every env commands
+the single argmin.
 
 With ``ucgr_rows=start`` the logsumexp runs over rows drawn from the task's start states instead
 (every action where actions are discrete, uniform random ones otherwise): over buffer rows the
@@ -24,6 +27,10 @@ import jax.numpy as jnp
 from ucgr.crl import buffer as replay
 from ucgr.crl.networks import energy
 from ucgr.goals.base import GoalStrategy, pooled
+
+
+# JaxGCRL's UCGRGoalProposal: num_samples (s, a) pairs, their trajectories' final states the candidates.
+FINAL_PAIRS = 100
 
 
 class Pool(NamedTuple):
@@ -51,10 +58,11 @@ def start_rows(task, learner, key, n: int):
 
 
 def make(cfg, task, learner) -> GoalStrategy:
-    k = cfg.batch_size
+    final = cfg.ucgr_candidates == "final"
+    k = FINAL_PAIRS if final else cfg.batch_size   # the pool's size
     from_start = cfg.ucgr_rows == "start"
     # A fixed start (Navix) needs one copy of its rows; a noisy one (mazes) a batch of them.
-    n_rows = task.action_dim if task.discrete else k
+    n_rows = task.action_dim if task.discrete else cfg.batch_size
 
     def rows_repr(critic, key):
         obs, act = start_rows(task, learner, key, n_rows)
@@ -68,8 +76,14 @@ def make(cfg, task, learner) -> GoalStrategy:
         if from_start:
             k_rows, key = jax.random.split(key)
             sa = rows_repr(ctx.learner.critic, k_rows)
-        else:
+        elif not final:
             sa = ctx.side["sa_repr"]
+        if final:   # pairs and candidates from one sample of the buffer, as JaxGCRL draws them
+            pairs = replay.sample_final(ctx.buffer, key, k)
+            if not from_start:
+                sa = learner.encode_sa(ctx.learner.critic, pairs.obs, pairs.action)
+            g = learner.encode_g(ctx.learner.critic, pairs.goal)
+            return Pool(pairs.goal, minlse_scores(sa, g, cfg.energy), sa)
         if cfg.ucgr_candidates == "batch":
             if from_start:
                 g = learner.encode_g(ctx.learner.critic, ctx.batch.goal)
@@ -85,4 +99,5 @@ def make(cfg, task, learner) -> GoalStrategy:
         # Before any update there is no critic to score with: the prefill's achieved goals, equal.
         return Pool(replay.sample_goals(buffer, key, k), jnp.zeros(k), state.sa_repr)
 
-    return pooled("ucgr", init, refresh, score, subset=cfg.ucgr_subset, warm=warm)
+    # JaxGCRL commands its one argmin to every environment: a subset as large as the pool
+    return pooled("ucgr", init, refresh, score, subset=k if final else cfg.ucgr_subset, warm=warm)
