@@ -1,10 +1,13 @@
 """Checkpoints of the whole training state, written atomically, and a run's final networks
 (params.msgpack); signal handling for safe stops.
 
-A checkpoint is the full carry (parameters, optimiser states, temperature, replay buffer,
-environment states, goal-strategy state, keys, counters) as one .npz of its leaves, plus where the
-run stands (evaluations done, chunks done in the current interval). It is written to a temporary
-file and renamed, so a SIGKILL never leaves a half-written checkpoint behind.
+A checkpoint is the run's whole state (``ucgr.training.state.State``: the carry, with parameters,
+optimiser states, temperature, replay buffer, environment states, goal-strategy state, keys and
+counters, and the monitor beside it) as one .npz of its leaves, plus where the run stands
+(evaluations done, chunks done in the current interval). It is written to a temporary file and
+renamed, so a SIGKILL never leaves a half-written checkpoint behind. A checkpoint whose leaves are
+not the state's (another configuration, or a version of the library whose state was laid out
+otherwise) is refused with one line.
 
 Stored compactly, and restored bit for bit:
 
