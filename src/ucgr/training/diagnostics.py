@@ -128,8 +128,8 @@ class Watch:
     """The monitor of one configuration: built once from the task (``Trainer``), pure functions of
     the monitor and the records the loop hands it."""
 
-    def __init__(self, cfg, task, strategy, eval_sets):
-        self.cfg, self.task, self.strategy = cfg, task, strategy
+    def __init__(self, task, strategy, eval_sets):
+        self.task, self.strategy = task, strategy
         lay = task.layout
         self.num_cells = lay.height * lay.width if lay is not None else 1
         self.goal_cell_mask = np.zeros(self.num_cells, bool)

@@ -57,7 +57,7 @@ class Trainer:
         self.eval_policies = {"": cfg.eval_policy}
         if task.discrete and cfg.eval_policy != "greedy":
             self.eval_policies["_greedy"] = "greedy"
-        self.watch = diagnostics.Watch(cfg, task, self.strategy, self.eval_sets)
+        self.watch = diagnostics.Watch(task, self.strategy, self.eval_sets)
         # Where the run is sharded over devices (parallel.placement): pins each batch to the device axis.
         self.constrain_batch = constrain_batch or (lambda batch: batch)
 
