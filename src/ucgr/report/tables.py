@@ -68,8 +68,12 @@ def cell_line(cell: Path, threshold: float = 0.5) -> dict:
         # A strategy's own setting is blank on the other methods' rows (it does not act there).
         own = k.split("_")[0]
         out[k] = None if own in ("ucgr", "mega") and own != settings["method"] else resolved.get(k)
+    summary = cell / "summary.json"
+    wall = json.loads(summary.read_text()).get("wall_time") if summary.is_file() else None
     out.update({
         "seeds": len(seeds), "steps": int(fin[0]["env_steps"]),
+        # the run's wall minutes, compilation included (success per minute is how defaults are judged)
+        "minutes": f"{wall / 60:.0f}" if wall is not None else "unfinished",
         "success": f"{succ.mean():.2f} ± {succ.std():.2f}",
         f"≥{threshold}": f"{int((succ >= threshold).sum())}/{len(seeds)}",
         "steps to 0.5": f"{np.mean(first) / 1e3:.0f}k ({len(first)})" if first else "never",
