@@ -655,11 +655,9 @@ def test_sweep_with_two_jobs_interrupted_then_resumed(two_jobs, tmp_path, capfd)
         assert _cell_rows(out / c) == _cell_rows(two_jobs[0] / c)
 
 
-# A known fault of --jobs N (ProcessPoolExecutor): a worker that dies breaks the pool, which fails
-# every unfinished cell and stops the running ones (they stop with a checkpoint, and a second start
-# resumes them), so today both cells are failed. Strict: it fails once the launcher is mended.
+# Slow (23 s beside its fixture). Before the launcher ran its own worker processes it used a
+# ProcessPoolExecutor, which a dead worker broke as a whole: both cells failed.
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="a dead worker breaks the whole process pool: every unfinished cell fails")
 def test_sweep_worker_that_dies_fails_its_cell_and_the_other_finishes(two_jobs, tmp_path):
     """A worker killed mid-cell (SIGKILL after its first row, as an out-of-memory kill): its cell is
     failed, the other cell finishes with the rows of the sweep done in one go, the sweep exits 1."""
@@ -670,6 +668,7 @@ def test_sweep_worker_that_dies_fails_its_cell_and_the_other_finishes(two_jobs, 
     assert f"1 of 2 cells failed: {CELLS2[0]}" in err, err
     status = json.loads((out / "status.json").read_text())["cells"]
     assert status[CELLS2[0]]["state"] == "failed" and status[CELLS2[1]]["state"] == "done", status
+    assert "the worker process running this cell died (killed by SIGKILL)" in status[CELLS2[0]]["error"], status
     assert _cell_rows(out / CELLS2[1]) == _cell_rows(two_jobs[0] / CELLS2[1])
 
 
