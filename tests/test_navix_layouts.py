@@ -319,3 +319,42 @@ def test_layout_seed_whose_start_is_the_goal_is_a_clear_error():
     with pytest.raises(ConfigError, match=r"^navix-fourrooms with layout_seed=19: start and goal coincide; "
                                           r"use another layout_seed$"):
         tasks.build("navix-fourrooms", layout_seed=19, navix_layouts="fixed")
+
+
+# Slow (about 12 s on two cores: the trainer's task is built and its rollout compiled).
+@pytest.mark.slow
+def test_one_environments_successive_episodes_get_new_layouts():
+    """The training rollout resets an env that ends its episode on a new draw: env 0's start states of
+    thirteen successive FourRooms episodes (an episode per 4-step rollout) are thirteen draws, and their
+    walls are not one map."""
+    from ucgr.training.trainer import make_train
+
+    tr = make_train(Config(env="navix-fourrooms", method="crl", on_reach="stay", stagger=False,
+                           **{**SMALL, "unroll_length": 4, "episode_length": 4}))
+    H, W = tr.task.layout.height, tr.task.layout.width
+    c = jax.jit(tr.fresh)(jax.random.PRNGKey(1))
+    roll = jax.jit(lambda c, k: tr.rollout(c, c.carry.goal, k, False))   # random actions: a small program
+    starts = []
+    for k in jax.random.split(jax.random.PRNGKey(2), 13):
+        assert int(c.carry.t[0]) == 0   # env 0 at the start of an episode
+        starts.append(np.asarray(c.carry.env.obs[0]))
+        c = roll(c, k)
+    assert all(not np.array_equal(a, b) for a, b in zip(starts, starts[1:]))   # each episode a new draw
+    assert len({o.tobytes() for o in starts}) == len(starts)
+    walls = {(np.round(o.reshape(H, W, 3)[..., 0] * CHANNEL_MAX[0]) == TAG_WALL).tobytes() for o in starts}
+    assert len(walls) > len(starts) // 2, len(walls)
+
+
+def test_doorkey_5x5_evaluates_on_new_keys_whose_layouts_training_also_drew(tasks):
+    """What "evaluation on layouts no training episode used" means (docs/navix.md): the evaluation
+    resets' keys are never training keys; where a task has fewer layouts than a run has episodes
+    (DoorKey-5x5: 6 start states in 256 draws) their layouts are the training ones. FourRooms, with
+    one draw per key, evaluates on draws no training reset of these keys made."""
+    raw = jax.random.split(jax.random.PRNGKey(7), 256)
+    for name, n in (("navix-doorkey-5x5", 6), ("navix-fourrooms", 256)):
+        t = tasks.get(name) or envs.make(name)
+        train = {o.tobytes() for o in np.asarray(jax.jit(jax.vmap(t.train_reset))(raw).obs)}
+        ev = [o.tobytes() for o in np.asarray(jax.jit(jax.vmap(t.eval_reset))(raw).obs)]
+        assert len(train) == n and len(set(ev)) == n, (name, len(train), len(set(ev)))
+        shared = sum(o in train for o in ev)
+        assert shared == (len(ev) if n < len(raw) else 0), (name, shared)

@@ -350,9 +350,10 @@ def test_compact_checkpoints_restore_bit_for_bit(tmp_path):
 # ------------------------------------------------------------------------------------------------
 # a full disk mid-run: one line, exit code 4, the last good checkpoint and every whole row kept
 
-def _fail_fsync(monkeypatch, suffix: str, nth: int = 1):
+def _fail_fsync(monkeypatch, suffix: str, nth: int = 1, errno_: int = errno.ENOSPC):
     """os.fsync of the ``nth`` file whose name ends with ``suffix`` fails with ENOSPC (what a full disk
-    does to a write that the page cache took); every other file is synced for real."""
+    does to a write that the page cache took; ``errno_``: EDQUOT for a quota); every other file is
+    synced for real."""
     if not os.path.isdir("/proc/self/fd"):
         pytest.skip("needs /proc/self/fd")
     real, seen = os.fsync, []
@@ -361,7 +362,7 @@ def _fail_fsync(monkeypatch, suffix: str, nth: int = 1):
         if os.readlink(f"/proc/self/fd/{fd}").endswith(suffix):
             seen.append(fd)
             if len(seen) == nth:
-                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+                raise OSError(errno_, os.strerror(errno_))
         return real(fd)
 
     monkeypatch.setattr(os, "fsync", fsync)
@@ -554,3 +555,178 @@ def test_resume_refuses_a_checkpoint_whose_steps_do_not_match_its_chunk(tiny_cfg
     np.savez(d / "checkpoints" / "ckpt_00001_001.npz", **data)
     with pytest.raises(ConfigError, match="environment steps per seed"):
         run(cfg, progress=False, run_dir=d, resume=True)
+
+
+# ------------------------------------------------------------------------------------------------
+# a signal while compiling; the rest of a full disk (a curriculum frame, a quota, a checkpoint larger
+# than the free space, the rows rewritten on a resume)
+
+def _signal_while_compiling(monkeypatch, where: str):
+    """SIGINT to this process (as Ctrl-C) at the first call of the run's compiled ``chunk`` (the call
+    that compiles it: ``where="chunk"``) or as its pieces are made (``where="pieces"``), before any
+    program has run. Returns the list of the calls that sent it."""
+    from ucgr.training import trainer as train
+
+    real_make, sent = train.make_train, []
+
+    def make_train(cfg, *args):
+        tr = real_make(cfg, *args)
+        real_compiled = tr.compiled
+
+        def compiled():
+            pieces = real_compiled()
+            if where == "pieces":
+                sent.append("pieces")
+                os.kill(os.getpid(), signal.SIGINT)
+                return pieces
+
+            def chunk(*a):
+                if not sent:
+                    sent.append("chunk")
+                    os.kill(os.getpid(), signal.SIGINT)   # handled at once: the compilation below goes on
+                return pieces.chunk(*a)
+
+            return pieces._replace(chunk=chunk)
+
+        tr.compiled = compiled
+        return tr
+
+    monkeypatch.setattr(train, "make_train", make_train)
+    return sent
+
+
+def test_a_signal_while_compiling_stops_before_training_and_the_run_starts_again(reference, tmp_path, monkeypatch,
+                                                                                 capsys):
+    """SIGINT while the first program compiles (a new run): exit 130 with `interrupted before training
+    started`, nothing trained or saved, and the same command again runs it in full, to the rows of the
+    run done in one go. On a resume, a signal before its first chunk leaves its checkpoint as it was."""
+    d = tmp_path / "run"
+    sent = _signal_while_compiling(monkeypatch, "chunk")
+    assert _exit_code(*SIG_ARGS, "--run-dir", str(d)) == 130
+    assert sent == ["chunk"]
+    assert capsys.readouterr().err.strip() == ("ucgr: interrupted before training started: nothing to save; run the "
+                                              "same command again")
+    assert not (d / "metrics.jsonl").exists() and not list(d.glob("checkpoints/*"))
+    monkeypatch.undo()
+    _train(*SIG_ARGS, "--run-dir", str(d))   # the same command: not refused as an earlier run
+    assert _rows(d) == _rows(reference)
+
+    r = _copy(reference, tmp_path / "resume", keep_until=2)
+    before = {p.name: p.read_bytes() for p in (r / "checkpoints").iterdir()}
+    rows_before = (r / "metrics.jsonl").read_bytes()
+    _signal_while_compiling(monkeypatch, "pieces")
+    assert _exit_code("--resume", str(r)) == 130
+    assert capsys.readouterr().err.strip() == (f"ucgr: interrupted before training resumed; ckpt_00002_000.npz is "
+                                              f"unchanged. Resume with: ucgr train --resume {r}")
+    assert {p.name: p.read_bytes() for p in (r / "checkpoints").iterdir()} == before
+    assert (r / "metrics.jsonl").read_bytes() == rows_before
+    monkeypatch.undo()
+    _train("--resume", str(r))
+    assert _rows(r) == _rows(reference)
+
+
+def test_disk_full_at_a_curriculum_frame_stops_with_one_line_and_resumes(reference, tmp_path, monkeypatch, capsys):
+    """The frame of evaluation 3 cannot be written (half a file, then ENOSPC, as a full disk does to
+    matplotlib's write): exit 4, one line naming the frame and its folder; the rows of evaluation 3
+    are whole and the checkpoint of evaluation 2 kept; --resume redoes evaluation 3 and its frame."""
+    import matplotlib.figure
+
+    assert sorted(p.name for p in (reference / "curriculum").iterdir())[0] == "eval_001.png"   # this task draws them
+    d = tmp_path / "run"
+    real = matplotlib.figure.Figure.savefig
+
+    def savefig(self, fname, *a, **k):
+        if str(fname).endswith("eval_003.png"):
+            with open(fname, "wb") as f:
+                f.write(b"\x89PNG\r\n\x1a\n cut short")
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        return real(self, fname, *a, **k)
+
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", savefig)
+    assert _exit_code(*SIG_ARGS, "--run-dir", str(d)) == 4
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert re.fullmatch(rf"ucgr: error: disk full: writing the curriculum frame of evaluation 3 needs more space in "
+                        rf"{re.escape(str(d / 'curriculum'))}, [\d,]+ bytes free; kept the last good checkpoint "
+                        rf"ckpt_00002_000\.npz and 3 evaluation\(s\) of metrics rows; free space, then resume with: "
+                        rf"ucgr train --resume {re.escape(str(d))}", err), err
+    assert _rows(d) == _rows(reference)[:3] and _names(d) == ["ckpt_00002_000.npz"]
+    monkeypatch.undo()
+    _train("--resume", str(d))
+    assert _rows(d) == _rows(reference)
+    frames = sorted(p.name for p in (d / "curriculum").iterdir())
+    assert frames == sorted(p.name for p in (reference / "curriculum").iterdir())
+    assert (d / "curriculum" / "eval_003.png").stat().st_size > 1000   # drawn again whole
+
+
+def test_a_quota_stops_the_run_as_a_full_disk_does(reference, tmp_path, monkeypatch, capsys):
+    """EDQUOT (a disk quota) at a checkpoint: the same exit code 4 and line as ENOSPC, the checkpoint
+    before kept, no partial file."""
+    d = tmp_path / "run"
+    _fail_fsync(monkeypatch, "ckpt_00004_000.npz.tmp", errno_=errno.EDQUOT)
+    assert _exit_code(*SIG_ARGS, "--run-dir", str(d)) == 4
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert re.fullmatch(rf"ucgr: error: disk full: writing checkpoint ckpt_00004_000\.npz needs [\d,]+ bytes \(.+\) "
+                        rf"in {re.escape(str(d / 'checkpoints'))}, [\d,]+ bytes free; kept the last good checkpoint "
+                        rf"ckpt_00002_000\.npz and 4 evaluation\(s\) of metrics rows; free space, then resume with: "
+                        rf"ucgr train --resume {re.escape(str(d))}", err), err
+    assert _names(d) == ["ckpt_00002_000.npz"] and _rows(d) == _rows(reference)[:4]
+
+
+def test_a_checkpoint_larger_than_the_free_space_is_refused_before_a_byte_is_written(reference, tmp_path,
+                                                                                     monkeypatch, capsys):
+    """Once the checkpoint of evaluation 2 is written the disk has 1,000 bytes free: the checkpoint
+    of evaluation 4 is refused before its file is opened (exit 4, the bytes it needed and the 1,000
+    free), the one before kept."""
+    import builtins
+    import shutil as shutil_mod
+
+    d = tmp_path / "run"
+    real_usage, real_open, opened = shutil_mod.disk_usage, builtins.open, []
+
+    def disk_usage(path):
+        u = real_usage(path)
+        if (d / "checkpoints" / "ckpt_00002_000.npz").exists():
+            return type(u)(u.total, u.total - 1000, 1000)
+        return u
+
+    def spy_open(file, *a, **k):
+        if str(file).endswith("ckpt_00004_000.npz.tmp"):
+            opened.append(str(file))
+        return real_open(file, *a, **k)
+
+    monkeypatch.setattr(shutil_mod, "disk_usage", disk_usage)
+    monkeypatch.setattr(builtins, "open", spy_open)
+    assert _exit_code(*SIG_ARGS, "--run-dir", str(d)) == 4
+    err = capsys.readouterr().err.strip()
+    m = re.fullmatch(rf"ucgr: error: disk full: writing checkpoint ckpt_00004_000\.npz needs ([\d,]+) bytes \(.+\) "
+                     rf"in {re.escape(str(d / 'checkpoints'))}, 1,000 bytes free; kept the last good checkpoint "
+                     rf"ckpt_00002_000\.npz and 4 evaluation\(s\) of metrics rows; free space, then resume with: "
+                     rf"ucgr train --resume {re.escape(str(d))}", err)
+    assert m, err
+    assert int(m.group(1).replace(",", "")) > 1000
+    assert not opened, opened   # not a byte written
+    assert _names(d) == ["ckpt_00002_000.npz"]
+
+
+def test_a_full_disk_while_a_resume_rewrites_the_rows_loses_none(reference, tmp_path, monkeypatch, capsys):
+    """A resume from the checkpoint of evaluation 2 rewrites the metrics files without the rows after
+    it; when the disk is full then, both files are left exactly as they were (written beside and
+    renamed over), exit 4 names the metrics files, and a later --resume equals the run in one go."""
+    d = _copy(reference, tmp_path, keep_until=2)
+    before = {n: (d / n).read_bytes() for n in ("metrics.csv", "metrics.jsonl")}
+    seen = _fail_fsync(monkeypatch, "metrics.jsonl.tmp")
+    assert _exit_code("--resume", str(d)) == 4
+    assert seen
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert re.fullmatch(rf"ucgr: error: disk full: writing the metrics files needs more space in {re.escape(str(d))}, "
+                        rf"[\d,]+ bytes free; kept the last good checkpoint ckpt_00002_000\.npz and 6 evaluation\(s\) "
+                        rf"of metrics rows; free space, then resume with: ucgr train --resume {re.escape(str(d))}",
+                        err), err
+    assert {n: (d / n).read_bytes() for n in before} == before
+    assert not list(d.glob("*.tmp"))
+    monkeypatch.undo()
+    _train("--resume", str(d))
+    assert _rows(d) == _rows(reference)
