@@ -7,8 +7,10 @@ scored with the library's own ``minlse_scores`` through a dot-product energy who
 codes are one-hot and whose goal codes are the columns of f*.
 """
 
+import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from ucgr.training.diagnostics import rank_correlation
 from ucgr.goals.minlse import minlse_scores
@@ -79,3 +81,56 @@ def test_masked_rank_correlation_ignores_the_masked_entries():
     y = jnp.asarray([1.0, 2.0, 3.0, 4.0, -5.0])
     assert float(rank_correlation(x, y)) < 0.5
     assert float(rank_correlation(x, y, jnp.asarray([True] * 4 + [False]))) == 1.0
+
+
+# Slow (about 27 s on two cores: ucgr compiled on a Navix task).
+@pytest.mark.slow
+def test_ucgr_rows_start_trains_and_draws_its_rows_from_training_layouts(tmp_path, monkeypatch):
+    """``ucgr train --ucgr-rows start`` on DoorKey-5x5's drawn layouts trains to its rows, and every
+    start state MinLSE scores with comes from a training reset key (``Task.train_reset``: the low bit
+    of its last word cleared), never an evaluation one; the start rows are drawn at every refresh."""
+    import json
+
+    from ucgr import cli, envs
+    from ucgr.goals import minlse
+
+    seen, phase = {"start_rows": [], "other": []}, ["other"]
+    real_from_config, real_start_rows = envs.from_config, minlse.start_rows
+
+    def from_config(cfg):
+        task = real_from_config(cfg)
+        real_reset = task.reset
+
+        def reset(key):
+            tag = phase[0]   # where the reset was traced
+            jax.debug.callback(lambda k: seen[tag].append(np.asarray(k).reshape(-1, 2)), key)
+            return real_reset(key)
+
+        import dataclasses
+        return dataclasses.replace(task, reset=reset)
+
+    def start_rows(*a, **k):
+        phase[0] = "start_rows"
+        try:
+            return real_start_rows(*a, **k)
+        finally:
+            phase[0] = "other"
+
+    monkeypatch.setattr(envs, "from_config", from_config)
+    monkeypatch.setattr(minlse, "start_rows", start_rows)
+    d = tmp_path / "run"
+    flags = {"env": "navix-doorkey-5x5", "method": "ucgr", "ucgr-rows": "start", "num-envs": 8, "unroll-length": 8,
+             "updates-per-round": 1, "batch-size": 16, "hidden": 16, "layers": 1, "repr-dim": 8, "ucgr-subset": 4,
+             "prefill-steps": 64, "buffer-size": 1024, "num-evals": 2, "eval-episodes": 8, "steps": 64 + 2 * 64,
+             "run-dir": d}
+    cli.main(["train", "--quiet", *[a for k, v in flags.items() for a in (f"--{k}", str(v))]])
+    jax.effects_barrier()
+    rows = [json.loads(line) for line in (d / "metrics.jsonl").read_text().splitlines()]
+    assert [r["eval"] for r in rows] == [1, 2] and (d / "summary.json").is_file()
+    assert json.loads((d / "config.json").read_text())["ucgr_rows"] == "start"
+    assert all(np.isfinite(v) for r in rows for k, v in r.items() if k.startswith("loss/")), rows
+    starts = np.concatenate(seen["start_rows"])
+    assert len(starts) >= 2, len(starts)                       # drawn at the refreshes of the run
+    assert (starts[:, 1] % 2 == 0).all(), starts               # training layouts only
+    other = np.concatenate(seen["other"])
+    assert (other[:, 1] % 2 == 1).any()                         # (the evaluation's resets were seen too)
