@@ -14,7 +14,7 @@ pytest.importorskip("navix")
 
 from ucgr import cli, envs  # noqa: E402
 from ucgr.config import Config, resolve, validate  # noqa: E402
-from ucgr.envs.navix.registry import CHANNEL_MAX, MAIN_TASKS, TAG_WALL, TOGGLE  # noqa: E402
+from ucgr.envs.navix.registry import CHANNEL_MAX, DONE, MAIN_TASKS, NUM_ACTIONS, TAG_WALL, TOGGLE  # noqa: E402
 from ucgr.envs.spec import NAVIX_LAYOUT_DEFAULTS  # noqa: E402
 from ucgr.errors import ConfigError  # noqa: E402
 from ucgr.training import evaluate as evaluation  # noqa: E402
@@ -84,17 +84,75 @@ def test_the_evaluation_goal_follows_the_layout(tasks, starts, name):
     assert t.goal_dim == 5 and t.eval_goals["easy"].shape == (1, 5)   # cell+held: the drawn-layout default
 
 
+@pytest.fixture(scope="module")
+def solved():
+    """``solve_draws(name, KEYS)`` per task, computed once for the tests that read it."""
+    cache = {}
+
+    def get(name):
+        if name not in cache:
+            cache[name] = solve_draws(name, KEYS)
+        return cache[name]
+    return get
+
+
 @pytest.mark.parametrize("name", [n for n in MAIN_TASKS if n != "navix-empty"])
-def test_the_scripted_planner_solves_every_draw_in_the_real_dynamics(tasks, name):
+def test_the_scripted_planner_solves_every_draw_in_the_real_dynamics(tasks, solved, name):
     """The planner's script of each of 256 draws, replayed through the task's step (all draws in one
     vmapped scan), first solves the task at its last action: at that draw's evaluation goal."""
     t = tasks[name]
-    start, plans, obs = solve_draws(name, KEYS)
+    start, plans, obs = solved(name)
     np.testing.assert_array_equal(start.obs, np.asarray(jax.jit(jax.vmap(t.reset))(KEYS).obs))
     goals = jax.jit(jax.vmap(t.episode_goal))(jax.tree.map(jnp.asarray, start))
     succ = np.asarray(jax.jit(jax.vmap(jax.vmap(t.success, (0, None))))(jnp.asarray(obs), goals))
     ends = np.array([len(p) for p in plans])
     assert succ.any(1).all() and (succ.argmax(1) == ends - 1).all()
+
+
+DRAWN = [n for n in MAIN_TASKS if n != "navix-empty"] + ["navix-doorkey-5x5"]
+
+
+@pytest.mark.parametrize("name", DRAWN)
+def test_the_cells_coding_is_invertible_on_256_draws_and_the_states_after_them(solved, name):
+    """``--navix-obs cells`` carries what ``onehot`` does: every cell's tag, colour and state is
+    recovered from it, on 256 draws (other keys than the coding read its value sets from) and every
+    state along their scripted solutions (the player moved and turned, the key picked up, doors
+    unlocked and opened, the ball picked up), then 16 random actions on from each end (drops
+    included). It is a quarter of ``onehot``'s width or less, and a wall in every draw is no input."""
+    from ucgr.envs.navix.build import build_task
+    from ucgr.envs.navix.features import cell_codes
+    from ucgr.envs.navix.task import cells_coding_of
+
+    t = envs.make(name, navix_obs="cells")
+    built, coding = build_task(name, 0), cells_coding_of(name, 0, True)
+    H, W = built.H, built.W
+    start, plans, obs = solved(name)
+    acts = np.full(obs.shape[:2], DONE, np.int32)
+    for i, p in enumerate(plans):
+        acts[i, :len(p)] = p
+
+    def run(st, a, key):
+        """The plans replayed (their end states), then 16 random actions from each end."""
+        def body(s, x):
+            return jax.vmap(t.step)(s, x)[0], None
+
+        def wander(s, k):
+            s2 = jax.vmap(t.step)(s, jax.random.randint(k, (len(KEYS),), 0, NUM_ACTIONS))[0]
+            return s2, s2.obs
+        s_end = jax.lax.scan(body, st, a.T)[0]
+        return s_end.obs, jax.lax.scan(wander, s_end, jax.random.split(key, 16))[1]
+
+    solved_end, after = jax.jit(run)(jax.tree.map(jnp.asarray, start), jnp.asarray(acts), jax.random.PRNGKey(3))
+    np.testing.assert_array_equal(np.asarray(solved_end), obs[:, -1])
+    every = np.concatenate([np.asarray(start.obs)[:, None], obs, np.asarray(after).swapaxes(0, 1)], 1)
+    every = every.reshape(-1, every.shape[-1])
+    x = np.asarray(jax.jit(t.obs_features)(jnp.asarray(every)))
+    assert x.shape == (len(every), coding.n_units) and set(np.unique(x)) <= {0.0, 1.0}
+    np.testing.assert_array_equal(coding.decode(x), cell_codes(every, H, W, np))
+    onehot = envs.make(name, navix_obs="onehot").obs_features(jnp.asarray(every[:1])).shape[-1]
+    assert coding.n_units <= onehot / 4, (coding.n_units, onehot)
+    rows, cols = np.divmod(np.asarray(coding.kept), W)
+    assert rows.min() > 0 and cols.min() > 0 and rows.max() < H - 1 and cols.max() < W - 1   # no border cell
 
 
 def test_doorkey_full_goals_and_door_flags_mean_the_same_in_every_layout():

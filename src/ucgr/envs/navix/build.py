@@ -47,7 +47,9 @@ class BuiltTask:
     - ``draw``: key -> (Timestep after ``fix_initial``, symbolic grid, obs), Navix's reset,
       traceable (``draws.make_reset`` draws a new layout with it);
     - ``ball_name``, ``goal_name``: the entity names of the ball (KeyCorridor) and of the goal
-      tile, None where the task has none.
+      tile, None where the task has none;
+    - ``draw_once``: ``draw`` compiled for one key, on the host (``draws.sample_codes`` calls it
+      for many keys without compiling again).
     """
 
     env: Any
@@ -70,6 +72,7 @@ class BuiltTask:
     draw: Any
     ball_name: Optional[str]
     goal_name: Optional[str]
+    draw_once: Any = None
 
 
 REPLAY_CHUNK = 128
@@ -208,7 +211,8 @@ def build_task(name: str, layout_seed: int) -> BuiltTask:
     H, W = int(env.height), int(env.width)
     draw = _navix_reset(env, H, W)
     key0 = jax.random.PRNGKey(int(layout_seed))
-    init_ts, sym, init_obs = jax.device_get(compile_once(draw, key0)(key0))
+    draw_once = compile_once(draw, key0)
+    init_ts, sym, init_obs = jax.device_get(draw_once(key0))
     ents = init_ts.state.entities
     ball_name, goal_name = _object_names(ents)
     has_key = "key" in ents
@@ -229,7 +233,7 @@ def build_task(name: str, layout_seed: int) -> BuiltTask:
                       door_cells=door_cells, has_key=has_key, has_ball=ball_name is not None,
                       goal_cell=goal_cell, start=start, start_dir=start_dir, layout=layout,
                       plan=tuple(plan), solved_obs=solved_obs, replay=replay_fn, draw=draw,
-                      ball_name=ball_name, goal_name=goal_name)
+                      ball_name=ball_name, goal_name=goal_name, draw_once=draw_once)
     _check_solution(name, built, world)
     return built
 

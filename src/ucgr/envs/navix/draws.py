@@ -88,6 +88,17 @@ def reachable(built: BuiltTask, substate_of):
     return fn
 
 
+def sample_codes(built: BuiltTask, n: int, seed: int = 0) -> np.ndarray:
+    """The codes ``(n, H*W, 3)`` int32 of ``n`` draws of Navix's reset, from the keys
+    ``PRNGKey(seed * n + i)``, i < n: the task's compiled reset called once per key (about 0.1 to
+    1 ms each, nothing compiled)."""
+    # PRNGKey(s) is [0, s] (threefry, s < 2**32), written here so that no key function compiles
+    keys = np.stack([np.zeros(n), int(seed) * int(n) + np.arange(int(n))], axis=-1).astype(np.uint32)
+    assert np.array_equal(keys[0], np.asarray(jax.random.PRNGKey(int(seed) * int(n))))
+    syms = [built.draw_once(k)[1] for k in keys]
+    return np.stack(jax.device_get(syms)).astype(np.int32).reshape(int(n), built.H * built.W, 3)
+
+
 def layout_of(built: BuiltTask):
     """start obs (H*W*3,), numpy -> the Layout of its draw (host side: pictures of episodes)."""
     def fn(obs):

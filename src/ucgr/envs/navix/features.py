@@ -132,3 +132,132 @@ def ascii_grid(obs, H: int, W: int) -> str:
         out.append("".join(("d" if g[r, c, 2] == 0 else "D") if g[r, c, 0] == TAG_DOOR
                            else ch.get(int(g[r, c, 0]), "?") for c in range(W)))
     return "\n".join(out)
+
+
+class CellsCoding:
+    """The task-sized grid coding (``navix_obs="cells"``): one-hot over the values a task's cells can
+    take, derived from the task itself by :func:`cells_coding`, the cells that are the same in every
+    state left out.
+
+    Per kept cell, one unit per entity tag the cell can show (only where it can show more than one),
+    and, for the tags with more than one colour or state that can appear more than once on a grid
+    (KeyCorridor's doors), the cell's colour and state one-hot. An entity that is at most once on a
+    grid (the player, the key, the ball, DoorKey's door) has its colour and state coded once, after
+    the cells (the player's direction is 4 units, not 4 per cell); all zero while it is off the grid.
+
+    ``tags``: (HW,) tuple of sorted tuples, the tags each cell can show; ``colours``, ``states``:
+    tag -> sorted tuple of the values it takes; ``unique``: the tags at most once on a grid;
+    ``n_units`` the input width. ``encode`` is jittable, ``decode`` (numpy) its inverse."""
+
+    def __init__(self, H: int, W: int, tags: tuple, colours: dict, states: dict, unique: frozenset):
+        self.H, self.W = H, W
+        self.tags, self.colours, self.states, self.unique = tags, colours, states, frozenset(unique)
+        values = (colours, states)
+        # per-cell channels: for the tags that vary in a channel and are not unique
+        self.cell_tags = tuple(frozenset(t for t in sorted(values[k]) if len(values[k][t]) > 1 and t not in unique)
+                               for k in range(2))
+        self.glob = tuple((t, k + 1, values[k][t]) for t in sorted(unique) for k in range(2)
+                          if len(values[k].get(t, ())) > 1)
+        cell, chan, val = [], [], []
+        self.kept = []
+        for c, ts in enumerate(tags):
+            before = len(cell)
+            if len(ts) > 1:
+                cell += [c] * len(ts); chan += [0] * len(ts); val += list(ts)
+            for k in range(2):
+                vs = sorted({v for t in ts if t in self.cell_tags[k] for v in values[k][t]})
+                cell += [c] * len(vs); chan += [k + 1] * len(vs); val += vs
+            if len(cell) > before:
+                self.kept.append(c)
+        self.unit_cell, self.unit_chan, self.unit_val = (np.asarray(a, np.int32) for a in (cell, chan, val))
+        member = np.ones((3, int(CHANNEL_MAX[0]) + 1), bool)
+        for k in range(2):
+            member[k + 1] = False
+            member[k + 1, sorted(self.cell_tags[k])] = True
+        self.member = member
+        self.n_units = len(cell) + sum(len(vs) for _, _, vs in self.glob)
+
+    def encode(self, obs):
+        """obs (..., H*W*3) -> (..., n_units) float32."""
+        g = cell_codes(obs, self.H, self.W)
+        sel = g[..., self.unit_cell, self.unit_chan]
+        tag_at = g[..., self.unit_cell, 0]
+        ok = jnp.asarray(self.member)[self.unit_chan, tag_at]
+        parts = [((sel == self.unit_val) & ok).astype(jnp.float32)]
+        tag = g[..., 0]
+        for t, k, vs in self.glob:
+            here = tag == t
+            v = jnp.sum(jnp.where(here, g[..., k], 0), axis=-1)
+            on = jnp.any(here, axis=-1)
+            parts.append(((v[..., None] == jnp.asarray(vs)) & on[..., None]).astype(jnp.float32))
+        return jnp.concatenate(parts, axis=-1)
+
+    def decode(self, x) -> np.ndarray:
+        """(..., n_units) -> the codes of every cell (..., H*W, 3) int32, as ``cell_codes`` gives
+        them (numpy). Raises ValueError where a cell it codes has no tag or two."""
+        x = np.asarray(x) > 0.5
+        lead = x.shape[:-1]
+        x = x.reshape(-1, x.shape[-1])
+        n, HW = len(self.unit_cell), self.H * self.W
+        out = np.zeros((len(x), HW, 3), np.int32)
+        out[..., 0] = [ts[0] for ts in self.tags]
+        count = np.zeros((len(x), HW, 3), np.int32)
+        for i in range(n):
+            c, k = self.unit_cell[i], self.unit_chan[i]
+            on = x[:, i]
+            out[on, c, k] = self.unit_val[i]
+            count[:, c, k] += on
+        multi = np.array([len(ts) > 1 for ts in self.tags])
+        if (count[:, multi, 0] != 1).any():
+            raise ValueError("a coded cell with no tag or two")
+        tag = out[..., 0]
+        for k, values in ((1, self.colours), (2, self.states)):
+            own = np.zeros(int(CHANNEL_MAX[0]) + 1, np.int32)
+            for t, vs in values.items():
+                own[t] = vs[0]
+            coded = self.member[k][tag]
+            out[..., k] = np.where(coded, out[..., k], own[tag])
+        at = n
+        for t, k, vs in self.glob:
+            hot = x[:, at:at + len(vs)]
+            at += len(vs)
+            v = np.asarray(vs)[hot.argmax(-1)]
+            out[..., k] = np.where(tag == t, v[:, None], out[..., k])
+        return out.reshape(lead + (HW, 3))
+
+
+def cells_coding(codes, H: int, W: int, doors_open_close: bool = True) -> CellsCoding:
+    """The ``cells`` coding of a task from the codes of its draws (``(n, H*W, 3)``, the symbolic
+    grids of ``n`` resets; one for a fixed layout) and the rules of what can change in an episode:
+
+    - the player walks over every cell that is not a wall in some draw, facing any of 4 ways;
+    - a key or a ball is picked up (the cell shows floor) and can be dropped on any such cell, and the
+      goal tile is placed on any of them (Navix draws its cell);
+    - a door opens, closes and unlocks (states 0, 1, 2), and, where the walls move between draws
+      (DoorKey's wall column), can stand on any cell that is a wall in one draw and open in another;
+    - a tag's colours are those it shows in the draws; it is unique if no draw shows it twice.
+
+    A cell that can show only one value (a wall in every draw) is left out."""
+    codes = np.asarray(codes, np.int32).reshape(-1, H * W, 3)
+    tag = codes[..., 0]
+    present = sorted({int(t) for t in np.unique(tag)})
+    colours = {t: set(codes[..., 1][tag == t].tolist()) for t in present}
+    states = {t: set(codes[..., 2][tag == t].tolist()) for t in present}
+    colours.setdefault(TAG_PLAYER, {0}); states[TAG_PLAYER] = {0, 1, 2, 3}
+    colours.setdefault(TAG_FLOOR, {0}); states.setdefault(TAG_FLOOR, {0})
+    if TAG_DOOR in present and doors_open_close:
+        states[TAG_DOOR] |= {0, 1, 2}
+    unique = frozenset(t for t in present + [TAG_PLAYER] if (tag == t).sum(-1).max() <= 1)
+    open_ = np.any(tag != TAG_WALL, axis=0)
+    wall_some = np.any(tag == TAG_WALL, axis=0)
+    placed = [t for t in (TAG_KEY, TAG_BALL, TAG_GOAL) if t in present]
+    cells = []
+    for c in range(H * W):
+        ts = {int(t) for t in np.unique(tag[:, c])}
+        if open_[c]:
+            ts |= {TAG_FLOOR, TAG_PLAYER, *placed}
+            if TAG_DOOR in present and wall_some[c]:
+                ts.add(TAG_DOOR)
+        cells.append(tuple(sorted(ts)))
+    as_tuples = lambda d: {t: tuple(sorted(v)) for t, v in d.items()}
+    return CellsCoding(H, W, tuple(cells), as_tuples(colours), as_tuples(states), unique)

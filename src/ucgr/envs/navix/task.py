@@ -9,6 +9,7 @@ described in docs/navix.md.
 
 from __future__ import annotations
 
+from functools import lru_cache
 from typing import Callable, NamedTuple, Optional
 
 import jax
@@ -19,8 +20,8 @@ from ucgr.envs.base import Task
 from ucgr.envs.navix import draws
 from ucgr.envs.navix.build import BuiltTask, build_task
 from ucgr.envs.navix.dynamics import NavixState
-from ucgr.envs.navix.features import (OBS_CODINGS, cell_codes, cell_onehot_goal, compact_features, onehot_features,
-                                      player_features, substate_decoder)
+from ucgr.envs.navix.features import (OBS_CODINGS, CellsCoding, cell_codes, cell_onehot_goal, cells_coding,
+                                      compact_features, onehot_features, player_features, substate_decoder)
 from ucgr.envs.navix.registry import (CHANNEL_MAX, GOAL_SPACES, NAVIX_GOAL_INPUTS, NAVIX_GOALS, NAVIX_LAYOUTS,
                                       NUM_ACTIONS, Substate, default_episode_length, family, lookup, navix_id)
 from ucgr.envs.spec import NAVIX_LAYOUT_DEFAULTS
@@ -38,7 +39,8 @@ def make_navix(name: str, goal: str = "substate", *, layout_seed: int = 0,
     picks the draw that ``layout``, ``start_xy`` and ``eval_goals`` describe (pictures);
     ``episode_length`` defaults to MiniGrid's value for the task (docs/navix.md);
     ``obs_coding`` is what the networks see of the grid: ``"onehot"`` (:func:`onehot_features`),
-    ``"onehot+player"`` (that and :func:`player_features`), ``"compact"`` (:func:`compact_features`)
+    ``"onehot+player"`` (that and :func:`player_features`), ``"cells"`` (one-hot over the values
+    the task's cells can take, :func:`cells_coding_of`), ``"compact"`` (:func:`compact_features`)
     or ``"scaled"`` (the observation itself); ``goal_fields`` what a ``substate`` goal holds:
     ``"cell+held+doors"`` (the player's cell, what it holds, each door's open flag) or
     ``"cell+held"`` (without the doors, which success never compares); ``goal_input`` how the
@@ -54,7 +56,7 @@ def make_navix(name: str, goal: str = "substate", *, layout_seed: int = 0,
     space = _substate_space(built, decode, goal_fields) if goal == "substate" else _full_space(built, decode)
     episode_goal, solved = _evaluation_goal(built, space.goal_of, drawn)
     eval_set = solved[None].astype(np.float32)
-    features = _obs_features(built, obs_coding)
+    features = _obs_features(built, obs_coding, name, int(layout_seed), drawn)
     return Task(
         name=name,
         goal_space=goal,
@@ -97,7 +99,7 @@ def _resolve_options(name, goal, layouts, obs_coding, goal_fields, goal_input, e
     goal_fields = goal_fields or NAVIX_LAYOUT_DEFAULTS["navix_goal"][int(drawn and goal == "substate")]
     if drawn and obs_coding == "compact":
         raise ValueError("obs_coding 'compact' leaves the walls out, so it codes one fixed map; with "
-                         "layouts='random' use 'onehot', 'onehot+player' or 'scaled'")
+                         "layouts='random' use 'onehot', 'onehot+player', 'cells' or 'scaled'")
     if obs_coding not in OBS_CODINGS:
         raise ValueError(f"obs_coding must be one of {OBS_CODINGS}, got {obs_coding!r}")
     if goal not in GOAL_SPACES:
@@ -216,9 +218,25 @@ def _evaluation_goal(built: BuiltTask, goal_of, drawn: bool) -> tuple:
     return episode_goal, np.asarray(jax.jit(goal_of)(jax.jit(view)(built.init_obs)), np.float32)
 
 
-def _obs_features(built: BuiltTask, obs_coding: str):
+#: draws of Navix's reset from which the ``cells`` coding of a drawn task reads its value sets
+CELLS_DRAWS = 256
+
+
+@lru_cache(maxsize=None)
+def cells_coding_of(name: str, layout_seed: int = 0, drawn: bool = True) -> CellsCoding:
+    """The ``cells`` coding of task ``name`` (cached): derived from ``CELLS_DRAWS`` draws of its
+    reset where layouts are drawn, from the one draw of ``layout_seed`` otherwise
+    (``features.cells_coding`` says which rules extend the draws)."""
+    built = build_task(name, int(layout_seed))
+    codes = draws.sample_codes(built, CELLS_DRAWS, seed=1) if drawn else cell_codes(built.init_obs, built.H, built.W, np)
+    return cells_coding(codes, built.H, built.W)
+
+
+def _obs_features(built: BuiltTask, obs_coding: str, name: str, layout_seed: int, drawn: bool):
     """The networks' input coding of an observation (None: the observation itself)."""
     H, W = built.H, built.W
+    if obs_coding == "cells":
+        return cells_coding_of(name, layout_seed, drawn).encode
     if obs_coding == "onehot":
         return lambda x: onehot_features(x, H, W)
     if obs_coding == "onehot+player":
