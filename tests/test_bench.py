@@ -38,3 +38,26 @@ def test_bench_writes_figures(tmp_path):
         r["updates"]["flops_each"] * r["updates"]["per_sec"] / mm["per_sec"])
     assert res["memory"]["host_peak_rss_mib"] > 0
     assert r["env_steps_per_update"] == 16 * 8 / 2
+
+
+def test_bench_compares_navix_codings_one_section_each(tmp_path, capsys):
+    """``--codings onehot,cells``: one section per coding, ``method:coding``, the second's training
+    throughput as a ratio of the first's; an unknown coding or one beside --navix-obs is refused."""
+    pytest.importorskip("navix")
+    out = tmp_path / "bench.json"
+    small = ["--env", "navix-doorkey-5x5", "--method", "crl", "--num-envs", "8", "--unroll-length", "4",
+             "--updates-per-round", "1", "--batch-size", "16", "--hidden", "16", "--repr-dim", "8",
+             "--prefill-steps", "32", "--buffer-size", "512", "--eval-episodes", "2", "--no-parts",
+             "--rounds", "1", "--reps", "1"]
+    cli.main(["bench", *small, "--codings", "onehot,cells", "--out", str(out)])
+    res = json.loads(out.read_text())["methods"]
+    assert set(res) == {"crl:onehot", "crl:cells"}
+    assert res["crl:onehot"]["navix_obs"] == "onehot" and res["crl:cells"]["navix_obs"] == "cells"
+    assert res["crl:cells"]["ratio_to_first_coding"] == pytest.approx(
+        res["crl:cells"]["train/seeds=1"]["per_sec"] / res["crl:onehot"]["train/seeds=1"]["per_sec"])
+    for bad, needle in ((["--codings", "onehot,pixels"], "unknown coding 'pixels'"),
+                        (["--codings", "cells", "--navix-obs", "onehot"], "leave --navix-obs out"),
+                        (["--codings", "compact"], "compact")):
+        with pytest.raises(SystemExit) as e:
+            cli.main(["bench", *small, *bad])
+        assert e.value.code == 2 and needle in capsys.readouterr().err, bad

@@ -8,9 +8,11 @@ from pathlib import Path
 import click
 
 from ucgr.cli.options import build_config, config_options, int_list, resume_config
+from ucgr.config.checks import validate
 from ucgr.config.defaults import ratio_text, resolve
 from ucgr.config.settings import METHODS, Config
 from ucgr.envs import registry as tasks
+from ucgr.envs.spec import NAVIX_OBS
 from ucgr.errors import ConfigError
 
 
@@ -53,9 +55,12 @@ def train(ctx, config_file, quiet, num_seeds, resume_dir, allow_change, **kwargs
 @click.option("--out", type=click.Path(dir_okay=False), default=None, help="write the figures as JSON here")
 @click.option("--parts/--no-parts", default=True, show_default=True,
               help="also time random actions, acting, updates and evaluation alone (one compilation each)")
+@click.option("--codings", type=str, default=None,
+              help="Navix: comma-separated --navix-obs values to compare, e.g. onehot,cells (one section "
+                   "each, 'method:coding', timed in turn)")
 @config_options
 @click.pass_context
-def bench(ctx, config_file, methods, seed_counts, rounds, reps, out, parts, **kwargs):
+def bench(ctx, config_file, methods, seed_counts, rounds, reps, out, parts, codings, **kwargs):
     """Steps per second: acting alone, updates alone, full training, vmapped seeds; peak memory."""
     cfg = build_config(ctx, kwargs, config_file)
     counts = int_list(seed_counts, "--seeds")
@@ -63,9 +68,17 @@ def bench(ctx, config_file, methods, seed_counts, rounds, reps, out, parts, **kw
     for m in names:
         if m not in METHODS:
             raise ConfigError(f"--methods: unknown method '{m}'; choose from {', '.join(METHODS)}")
+    obs = [o.strip() for o in codings.split(",") if o.strip()] if codings else None
+    for o in obs or ():
+        if o not in NAVIX_OBS:
+            raise ConfigError(f"--codings: unknown coding '{o}'; choose from {', '.join(NAVIX_OBS)}")
+    if obs and ctx.get_parameter_source("navix_obs") == click.core.ParameterSource.COMMANDLINE:
+        raise ConfigError("--codings sets the Navix input of each section; leave --navix-obs out")
+    for o in obs or ():
+        validate(cfg.replace(navix_obs=o))     # each coding refused here, before anything compiles
     from ucgr.training.bench import bench as run_bench   # JAX, kept off the command line's start-up
 
-    res = run_bench(cfg, names, counts, rounds, reps, parts=parts)
+    res = run_bench(cfg, names, counts, rounds, reps, parts=parts, codings=obs)
     if out:
         Path(out).write_text(json.dumps(res, indent=2) + "\n")
         click.echo(f"wrote {out}")

@@ -46,7 +46,8 @@ class Config:
     success_radius: float = _s(0.25, "point maze: success if x-y within this many cells", lo=0.0, lo_open=True)
     episode_length: int = _s(0, "time limit per episode in steps (0: the task's default)", lo=0)
     navix_obs: Optional[str] = _s(None, "Navix network input: what changes in the fixed layout, one-hot (compact); every "
-                                  "cell one-hot (onehot; +player: and the player's cell); the raw grid (scaled) (default: "
+                                  "cell one-hot (onehot; +player: and the player's cell); one-hot over the values the task's cells can take, "
+                                  "walls of every draw left out (cells); the raw grid (scaled) (default: "
                                   "%s on a fixed map, %s on drawn ones)" % NAVIX_LAYOUT_DEFAULTS["navix_obs"], choices=NAVIX_OBS)
     navix_goal: Optional[str] = _s(None, "Navix sub-state goal: the player's cell, what it holds and each door's open "
                                    "flag, or the cell and what it holds (success never compares doors) (default: %s on a "

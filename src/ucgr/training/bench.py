@@ -1,8 +1,8 @@
 """Throughput benchmarks: random actions, acting alone, updates alone, full training, vmapped seeds, peak memory.
 
 Every figure is the median of ``reps`` timed calls after a warm-up call that compiles; compilation
-time is reported apart. When several methods or seed counts are measured, their repetitions are
-interleaved so that load from elsewhere on the machine hits them alike.
+time is reported apart. When several methods, Navix input codings or seed counts are measured, their
+repetitions are interleaved so that load from elsewhere on the machine hits them alike.
 """
 
 from __future__ import annotations
@@ -145,17 +145,26 @@ def peak_memory() -> dict:
 
 
 def bench(cfg: Config, methods: Sequence[str] | None = None, seeds: Sequence[int] = (1,), rounds: int = 8,
-          reps: int = 5, parts: bool = True) -> dict:
+          reps: int = 5, parts: bool = True, codings: Sequence[str] | None = None) -> dict:
     """Measure ``methods`` (default: cfg.method) at otherwise identical settings; each figure is also
-    said on the ``ucgr.training.bench`` logger."""
+    said on the ``ucgr.training.bench`` logger. ``codings``: Navix input codings (``--navix-obs``
+    values) to measure each method at, one section each, named ``method:coding`` (default: cfg's
+    own, the section named by the method alone)."""
     methods = list(methods or [cfg.method])
+    variants = [(m, m, cfg.navix_obs) for m in methods] if not codings else [
+        (f"{m}:{o}", m, o) for m in methods for o in codings]
     all_cases, results = [], {"config": validate(cfg).to_dict(), "device": str(jax.devices()[0]),
                                "rounds_per_call": rounds, "rounds_per_eval": cfg.rounds_per_eval, "methods": {}}
-    for m in methods:
-        cases, init_s, resolved = _cases(cfg.replace(method=m), rounds, seeds, parts)
-        results["methods"][m] = {"init_and_prefill_s": init_s,
-                                 "env_steps_per_update": resolved.steps_per_round / resolved.updates_per_round,
-                                 "updates_per_round": resolved.updates_per_round}
+    for label, method, coding in variants:
+        cases, init_s, resolved = _cases(validate(cfg.replace(method=method, navix_obs=coding)), rounds, seeds, parts)
+        for c in cases:
+            c.name = label + "/" + c.name.split("/", 1)[1]
+        results["methods"][label] = {"init_and_prefill_s": init_s,
+                                     "env_steps_per_update": resolved.steps_per_round / resolved.updates_per_round,
+                                     "updates_per_round": resolved.updates_per_round}
+        if codings:
+            results["methods"][label]["navix_obs"] = coding
+        m = label
         log.info(f"{m}: {ratio_text(resolved)}; {_paper_text(resolved)}")
         all_cases += cases
         log.info(f"compiled {m}: " + ", ".join(f"{c.name.split('/', 1)[1]} {c.compile_s:.1f}s" for c in cases))
@@ -196,7 +205,15 @@ def bench(cfg: Config, methods: Sequence[str] | None = None, seeds: Sequence[int
             base = base or t["per_sec"]
             log.info(f"{m:5s} training, {n} seed{'s' if n > 1 else ' '} {t['per_sec']:>10,.0f} env steps/s in all"
                      f" ({t['per_sec'] / base:.2f}x one seed; compile {t['compile_s']:.1f}s)")
-    if "crl" in results["methods"] and len(methods) > 1:
+    if codings and len(codings) > 1:
+        for m in methods:
+            ref = results["methods"][f"{m}:{codings[0]}"]["train/seeds=1"]["per_sec"] if 1 in seeds else None
+            for o in codings[1:]:
+                if ref:
+                    r = results["methods"][f"{m}:{o}"]
+                    r["ratio_to_first_coding"] = r["train/seeds=1"]["per_sec"] / ref
+                    log.info(f"{m}: training throughput at {o} / at {codings[0]} = {r['ratio_to_first_coding']:.2f}")
+    elif "crl" in results["methods"] and len(methods) > 1:
         ref = results["methods"]["crl"]["train/seeds=1"]["per_sec"]
         for m in methods:
             if m != "crl":

@@ -139,7 +139,8 @@ class CellsCoding:
     take, derived from the task itself by :func:`cells_coding`, the cells that are the same in every
     state left out.
 
-    Per kept cell, one unit per entity tag the cell can show (only where it can show more than one),
+    Per kept cell, one unit per entity tag the cell can show but one (only where it can show more
+    than one; no unit set: floor, or the first of its tags where floor is not one of them),
     and, for the tags with more than one colour or state that can appear more than once on a grid
     (KeyCorridor's doors), the cell's colour and state one-hot. An entity that is at most once on a
     grid (the player, the key, the ball, DoorKey's door) has its colour and state coded once, after
@@ -162,8 +163,9 @@ class CellsCoding:
         self.kept = []
         for c, ts in enumerate(tags):
             before = len(cell)
-            if len(ts) > 1:
-                cell += [c] * len(ts); chan += [0] * len(ts); val += list(ts)
+            if len(ts) > 1:   # the reference tag (floor where it can be) is the cell with no tag unit set
+                rest = [t for t in ts if t != self.reference(ts)]
+                cell += [c] * len(rest); chan += [0] * len(rest); val += rest
             for k in range(2):
                 vs = sorted({v for t in ts if t in self.cell_tags[k] for v in values[k][t]})
                 cell += [c] * len(vs); chan += [k + 1] * len(vs); val += vs
@@ -176,6 +178,12 @@ class CellsCoding:
             member[k + 1, sorted(self.cell_tags[k])] = True
         self.member = member
         self.n_units = len(cell) + sum(len(vs) for _, _, vs in self.glob)
+
+    @staticmethod
+    def reference(ts: tuple) -> int:
+        """The tag a cell that can show ``ts`` codes with no unit (one fewer input, the same
+        information: a first layer's bias stands for it): floor where it is one of them."""
+        return TAG_FLOOR if TAG_FLOOR in ts else ts[0]
 
     def encode(self, obs):
         """obs (..., H*W*3) -> (..., n_units) float32."""
@@ -200,7 +208,7 @@ class CellsCoding:
         x = x.reshape(-1, x.shape[-1])
         n, HW = len(self.unit_cell), self.H * self.W
         out = np.zeros((len(x), HW, 3), np.int32)
-        out[..., 0] = [ts[0] for ts in self.tags]
+        out[..., 0] = [self.reference(ts) for ts in self.tags]
         count = np.zeros((len(x), HW, 3), np.int32)
         for i in range(n):
             c, k = self.unit_cell[i], self.unit_chan[i]
@@ -208,8 +216,8 @@ class CellsCoding:
             out[on, c, k] = self.unit_val[i]
             count[:, c, k] += on
         multi = np.array([len(ts) > 1 for ts in self.tags])
-        if (count[:, multi, 0] != 1).any():
-            raise ValueError("a coded cell with no tag or two")
+        if (count[:, multi, 0] > 1).any():
+            raise ValueError("a coded cell with two tags")
         tag = out[..., 0]
         for k, values in ((1, self.colours), (2, self.states)):
             own = np.zeros(int(CHANNEL_MAX[0]) + 1, np.int32)
