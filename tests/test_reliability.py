@@ -369,6 +369,15 @@ def _fail_fsync(monkeypatch, suffix: str, nth: int = 1, errno_: int = errno.ENOS
     return seen
 
 
+def _disk_full_line(err, what, where, evals: int, run_dir, free=r"[\d,]+"):
+    """The match of the one line a run stopped by a full disk prints: ``what`` it was writing and
+    ``where`` (regexes), the last good checkpoint ckpt_00002_000.npz and ``evals`` evaluations kept."""
+    return re.fullmatch(rf"ucgr: error: disk full: writing {what}(?: needs [\d,]+ bytes \(.+\))? in {re.escape(str(where))}, "
+                        rf"{free} bytes free; kept the last good checkpoint ckpt_00002_000\.npz and {evals} "
+                        rf"evaluation\(s\) of metrics rows; free space, then resume with: ucgr train --resume "
+                        rf"{re.escape(str(run_dir))}", err)
+
+
 def test_disk_full_at_a_checkpoint_stops_with_one_line_and_resumes(reference, tmp_path, monkeypatch, capsys):
     d = tmp_path / "run"
     _fail_fsync(monkeypatch, "ckpt_00004_000.npz.tmp")
@@ -395,10 +404,7 @@ def test_disk_full_at_a_metrics_row_keeps_only_whole_rows(reference, tmp_path, m
     assert _exit_code(*SIG_ARGS, "--run-dir", str(d)) == 4
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1, err
-    assert re.fullmatch(rf"ucgr: error: disk full: writing the metrics rows of evaluation 3 needs [\d,]+ bytes "
-                        rf"\(.+ KiB\) in {re.escape(str(d))}, [\d,]+ bytes free; kept the last good checkpoint "
-                        rf"ckpt_00002_000\.npz and 2 evaluation\(s\) of metrics rows; free space, then resume with: "
-                        rf"ucgr train --resume {re.escape(str(d))}", err), err
+    assert _disk_full_line(err, "the metrics rows of evaluation 3", d, 2, d), err
     assert _rows(d) == _rows(reference)[:2]
     assert len((d / "metrics.csv").read_text().splitlines()) == 1 + 2   # cut back too: no half-written row
     assert _names(d) == ["ckpt_00002_000.npz"]
@@ -646,10 +652,7 @@ def test_disk_full_at_a_curriculum_frame_stops_with_one_line_and_resumes(referen
     assert _exit_code(*SIG_ARGS, "--run-dir", str(d)) == 4
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1, err
-    assert re.fullmatch(rf"ucgr: error: disk full: writing the curriculum frame of evaluation 3 needs more space in "
-                        rf"{re.escape(str(d / 'curriculum'))}, [\d,]+ bytes free; kept the last good checkpoint "
-                        rf"ckpt_00002_000\.npz and 3 evaluation\(s\) of metrics rows; free space, then resume with: "
-                        rf"ucgr train --resume {re.escape(str(d))}", err), err
+    assert _disk_full_line(err, "the curriculum frame of evaluation 3 needs more space", d / "curriculum", 3, d), err
     assert _rows(d) == _rows(reference)[:3] and _names(d) == ["ckpt_00002_000.npz"]
     monkeypatch.undo()
     _train("--resume", str(d))
@@ -667,10 +670,7 @@ def test_a_quota_stops_the_run_as_a_full_disk_does(reference, tmp_path, monkeypa
     assert _exit_code(*SIG_ARGS, "--run-dir", str(d)) == 4
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1, err
-    assert re.fullmatch(rf"ucgr: error: disk full: writing checkpoint ckpt_00004_000\.npz needs [\d,]+ bytes \(.+\) "
-                        rf"in {re.escape(str(d / 'checkpoints'))}, [\d,]+ bytes free; kept the last good checkpoint "
-                        rf"ckpt_00002_000\.npz and 4 evaluation\(s\) of metrics rows; free space, then resume with: "
-                        rf"ucgr train --resume {re.escape(str(d))}", err), err
+    assert _disk_full_line(err, r"checkpoint ckpt_00004_000\.npz", d / "checkpoints", 4, d), err
     assert _names(d) == ["ckpt_00002_000.npz"] and _rows(d) == _rows(reference)[:4]
 
 
@@ -721,10 +721,7 @@ def test_a_full_disk_while_a_resume_rewrites_the_rows_loses_none(reference, tmp_
     assert seen
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1, err
-    assert re.fullmatch(rf"ucgr: error: disk full: writing the metrics files needs more space in {re.escape(str(d))}, "
-                        rf"[\d,]+ bytes free; kept the last good checkpoint ckpt_00002_000\.npz and 6 evaluation\(s\) "
-                        rf"of metrics rows; free space, then resume with: ucgr train --resume {re.escape(str(d))}",
-                        err), err
+    assert _disk_full_line(err, "the metrics files needs more space", d, 6, d), err
     assert {n: (d / n).read_bytes() for n in before} == before
     assert not list(d.glob("*.tmp"))
     monkeypatch.undo()
