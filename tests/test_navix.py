@@ -417,4 +417,4 @@ def test_navix_goal_input_codes_the_cell_one_hot_and_raw_leaves_the_goal_as_it_i
     # the learner feeds the coded goal to the networks
     from ucgr.training.trainer import make_train
     tr = make_train(Config(env=name, navix_goal_input="onehot", navix_layouts=FIXED))
-    assert tr.learner._goal_in(jnp.asarray(goals)).shape == coded.shape
+    assert tr.learner.goal_in(jnp.asarray(goals)).shape == coded.shape
