@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
-import optax
 
 
 def infonce_loss(logits, logsumexp_coef, direction: str = "forward"):
@@ -24,13 +23,15 @@ def infonce_loss(logits, logsumexp_coef, direction: str = "forward"):
     batch's positive goals, so goal selection needs no second forward pass.
     """
     k = logits.shape[0]
-    positives = jnp.arange(k)
     row_lse = jax.nn.logsumexp(logits, axis=1)
     col_lse = jax.nn.logsumexp(logits, axis=0)
     diag = jnp.diag(logits)
-    nce = jnp.mean(optax.softmax_cross_entropy_with_integer_labels(logits, positives))
+    # optax.softmax_cross_entropy_with_integer_labels(logits, positives) is the same function, but
+    # it computes its own logsumexp: written from the row and column logsumexps the regulariser and
+    # MinLSE need anyway, the loss stays one pass and today's runs repeat bit for bit
+    nce = jnp.mean(row_lse - diag)
     if direction == "symmetric":
-        nce = 0.5 * (nce + jnp.mean(optax.softmax_cross_entropy_with_integer_labels(logits.T, positives)))
+        nce = 0.5 * (nce + jnp.mean(col_lse - diag))
     elif direction != "forward":
         raise ValueError(f"unknown InfoNCE direction {direction}")
     reg = logsumexp_coef * jnp.mean(row_lse ** 2)

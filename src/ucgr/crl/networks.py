@@ -175,11 +175,13 @@ def gaussian_sample(mean, log_std, key):
     """Reparameterised tanh-Gaussian sample and its log-probability (with the tanh correction)."""
     std = jnp.exp(log_std)
     u = mean + std * jax.random.normal(key, mean.shape)
-    # log|d tanh(u)/du| = 2 (log 2 - u - softplus(-2u)), numerically stable (Brax's TanhBijector; its
-    # NormalTanhDistribution scales std by a softplus, not this actor's bounded log-std, and importing
-    # Brax loads MuJoCo into every run)
-    log_det = 2.0 * (jnp.log(2.0) - u - jax.nn.softplus(-2.0 * u))
-    return jnp.tanh(u), jnp.sum(jax.scipy.stats.norm.logpdf(u, mean, std) - log_det, -1)
+    # The Gaussian's log-density written out, and log|d tanh(u)/du| = 2 (log 2 - u - softplus(-2u)),
+    # numerically stable, as Brax's TanhBijector. Brax's NormalTanhDistribution scales std by a
+    # softplus, not this actor's bounded log-std, and importing Brax loads MuJoCo into every run;
+    # jax.scipy.stats.norm.logpdf is the same function in another float order, which changes runs.
+    logp = jnp.sum(-0.5 * ((u - mean) / std) ** 2 - log_std - 0.5 * jnp.log(2 * jnp.pi), -1)
+    logp -= jnp.sum(2.0 * (jnp.log(2.0) - u - jax.nn.softplus(-2.0 * u)), -1)
+    return jnp.tanh(u), logp
 
 
 class CategoricalActor(nn.Module):
