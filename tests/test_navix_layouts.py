@@ -118,21 +118,10 @@ def test_the_scripted_planner_solves_every_draw_in_the_real_dynamics(tasks, solv
 DRAWN = [n for n in MAIN_TASKS if n != "navix-empty"] + ["navix-doorkey-5x5"]
 
 
-@pytest.mark.parametrize("name", DRAWN)
-def test_the_cells_coding_is_invertible_on_256_draws_and_the_states_after_them(solved, name):
-    """``--navix-obs cells`` carries what ``onehot`` does: every cell's tag, colour and state is
-    recovered from it, on 256 draws (other keys than the coding read its value sets from) and every
-    state along their scripted solutions (the player moved and turned, the key picked up, doors
-    unlocked and opened, the ball picked up), then 16 random actions on from each end (drops
-    included). It is a quarter of ``onehot``'s width or less, and a wall in every draw is no input."""
-    from ucgr.envs.navix.build import build_task
-    from ucgr.envs.navix.features import cell_codes
-    from ucgr.envs.navix.task import cells_coding_of
-
-    t = envs.make(name, navix_obs="cells")
-    built, coding = build_task(name, 0), cells_coding_of(name, 0, True)
-    H, W = built.H, built.W
-    start, plans, obs = solved(name)
+def _every_state(t, solved_draws):
+    """The observations of 256 draws (``solved_draws``: ``solved(name)``), every state along their
+    scripted solutions, then 16 random actions on from each end (drops included): (n, obs_dim)."""
+    start, plans, obs = solved_draws
     acts = np.full(obs.shape[:2], DONE, np.int32)
     for i, p in enumerate(plans):
         acts[i, :len(p)] = p
@@ -151,7 +140,24 @@ def test_the_cells_coding_is_invertible_on_256_draws_and_the_states_after_them(s
     solved_end, after = jax.jit(run)(jax.tree.map(jnp.asarray, start), jnp.asarray(acts), jax.random.PRNGKey(3))
     np.testing.assert_array_equal(np.asarray(solved_end), obs[:, -1])
     every = np.concatenate([np.asarray(start.obs)[:, None], obs, np.asarray(after).swapaxes(0, 1)], 1)
-    every = every.reshape(-1, every.shape[-1])
+    return every.reshape(-1, every.shape[-1])
+
+
+@pytest.mark.parametrize("name", DRAWN)
+def test_the_cells_coding_is_invertible_on_256_draws_and_the_states_after_them(solved, name):
+    """``--navix-obs cells`` carries what ``onehot`` does: every cell's tag, colour and state is
+    recovered from it, on 256 draws (other keys than the coding read its value sets from) and every
+    state along their scripted solutions (the player moved and turned, the key picked up, doors
+    unlocked and opened, the ball picked up), then 16 random actions on from each end (drops
+    included). It is a quarter of ``onehot``'s width or less, and a wall in every draw is no input."""
+    from ucgr.envs.navix.build import build_task
+    from ucgr.envs.navix.features import cell_codes
+    from ucgr.envs.navix.task import cells_coding_of
+
+    t = envs.make(name, navix_obs="cells")
+    built, coding = build_task(name, 0), cells_coding_of(name, 0, True)
+    H, W = built.H, built.W
+    every = _every_state(t, solved(name))
     x = np.asarray(jax.jit(t.obs_features)(jnp.asarray(every)))
     assert x.shape == (len(every), coding.n_units) and set(np.unique(x)) <= {0.0, 1.0}
     np.testing.assert_array_equal(coding.decode(x), cell_codes(every, H, W, np))
@@ -159,6 +165,58 @@ def test_the_cells_coding_is_invertible_on_256_draws_and_the_states_after_them(s
     assert coding.n_units <= onehot / 4, (coding.n_units, onehot)
     rows, cols = np.divmod(np.asarray(coding.kept), W)
     assert rows.min() > 0 and cols.min() > 0 and rows.max() < H - 1 and cols.max() < W - 1   # no border cell
+
+
+@pytest.mark.parametrize("name", DRAWN)
+def test_the_view_is_the_grid_turned_with_the_player(solved, name):
+    """``--navix-obs view`` shows the 7 x 7 cells ahead of the player as MiniGrid draws them: the
+    grid, walled round, turned so that the player faces up, the player in the middle of the bottom
+    row (a reference built by rotating the grid, not from the coding's offsets), on every state of
+    the cells test. Each view cell has one tag unit set or none (floor), and a door's state units
+    read its state; after the view come the player's row, column, direction and what it holds."""
+    from ucgr.envs.navix.build import build_task
+    from ucgr.envs.navix.features import VIEW_SIZE, ViewCoding, cell_codes, player_features
+    from ucgr.envs.navix.registry import TAG_DOOR, TAG_FLOOR, WALL_COLOUR
+    from ucgr.envs.navix.task import cells_coding_of
+
+    t = envs.make(name, navix_obs="view")
+    built, view = build_task(name, 0), ViewCoding(cells_coding_of(name, 0, True))
+    H, W, V = built.H, built.W, VIEW_SIZE
+    every = _every_state(t, solved(name))[::7]
+    codes = cell_codes(every, H, W, np).reshape(-1, H, W, 3)
+    ref = []
+    for g in codes:
+        pad = np.zeros((H + 2 * V, W + 2 * V, 3), np.int32)
+        pad[...] = (TAG_WALL, WALL_COLOUR, 0)
+        pad[V:V + H, V:V + W] = g
+        r, c = np.argwhere(g[..., 0] == 10)[0] + V
+        # np.rot90 turns counter-clockwise: facing east (0) the east side goes up, one turn
+        k = (int(g[r - V, c - V, 2]) + 1) % 4
+        turned = np.rot90(pad, k)
+        mark = np.zeros(pad.shape[:2])
+        mark[r, c] = 1
+        (tr, tc), = np.argwhere(np.rot90(mark, k) > 0)   # where the player is in the turned grid
+        win = turned[tr - V + 1:tr + 1, tc - V // 2:tc + V // 2 + 1].reshape(V * V, 3)
+        ref.append(np.delete(win, V * V - 1 - V // 2, axis=0))
+    ref = np.stack(ref)
+    seen = np.asarray(jax.jit(view.seen)(jnp.asarray(every)))
+    np.testing.assert_array_equal(seen[..., 0], ref[..., 0])
+    door = ref[..., 0] == TAG_DOOR
+    np.testing.assert_array_equal(seen[..., 2][door], ref[..., 2][door])
+    x = np.asarray(jax.jit(t.obs_features)(jnp.asarray(every)))
+    assert x.shape[-1] == view.n_units + H + W + 4 + 3 + len(built.door_cells)
+    cells = x[:, :view.n_units].reshape(len(every), V * V - 1, -1)
+    n_tags = len(view.tag_vals)
+    tag_units = cells[..., :n_tags]
+    assert tag_units.sum(-1).max() == 1
+    read = np.where(tag_units.any(-1), view.tag_vals[tag_units.argmax(-1)], TAG_FLOOR)
+    np.testing.assert_array_equal(read, ref[..., 0])
+    (varied, vs) = view.chans[1]
+    if len(vs):   # the doors' states, after the tag units and the colour units
+        at = n_tags + len(view.chans[0][1])
+        np.testing.assert_array_equal(np.asarray(vs)[cells[..., at:at + len(vs)].argmax(-1)][door], ref[..., 2][door])
+    np.testing.assert_array_equal(x[:, view.n_units:view.n_units + H + W + 4],
+                                  np.asarray(player_features(jnp.asarray(every), H, W)))
 
 
 def test_doorkey_full_goals_and_door_flags_mean_the_same_in_every_layout():

@@ -47,7 +47,9 @@ class Config:
     episode_length: int = _s(0, "time limit per episode in steps (0: the task's default)", lo=0)
     navix_obs: Optional[str] = _s(None, "Navix network input: what changes in the fixed layout, one-hot (compact); every "
                                   "cell one-hot (onehot; +player: and the player's cell); one-hot over the values the task's cells can take, "
-                                  "walls of every draw left out (cells); the raw grid (scaled) (default: "
+                                  "walls of every draw left out (cells); the 7x7 cells ahead, as MiniGrid's agents see them, "
+                                  "beside the player's cell and what it holds (view; cells+view: beside the cells map); "
+                                  "the raw grid (scaled) (default: "
                                   "%s on a fixed map, %s on drawn ones)" % NAVIX_LAYOUT_DEFAULTS["navix_obs"], choices=NAVIX_OBS)
     navix_goal: Optional[str] = _s(None, "Navix sub-state goal: the player's cell, what it holds and each door's open "
                                    "flag, or the cell and what it holds (success never compares doors) (default: %s on a "

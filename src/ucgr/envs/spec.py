@@ -13,7 +13,7 @@ from typing import Any, Callable, Optional, Union
 
 GOAL_SPACES = ("substate", "full")
 #: Navix network input codings (``ucgr.envs.navix.features``)
-NAVIX_OBS = ("onehot", "onehot+player", "cells", "compact", "scaled")
+NAVIX_OBS = ("onehot", "onehot+player", "cells", "view", "cells+view", "compact", "scaled")
 #: Navix substate goal fields (``ucgr.envs.navix.task``): with or without each door's open flag
 NAVIX_GOALS = ("cell+held+doors", "cell+held")
 #: Navix layouts: a new draw at every reset, as Navix draws them, or the one draw of ``layout_seed``

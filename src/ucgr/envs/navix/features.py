@@ -11,8 +11,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ucgr.envs.navix.registry import (CHANNEL_MAX, TAG_BALL, TAG_DOOR, TAG_FLOOR, TAG_GOAL, TAG_KEY,
-                                      TAG_PLAYER, TAG_WALL, Substate)
+from ucgr.envs.navix.registry import (CHANNEL_MAX, DIRS, TAG_BALL, TAG_DOOR, TAG_FLOOR, TAG_GOAL, TAG_KEY,
+                                      TAG_PLAYER, TAG_WALL, WALL_COLOUR, Substate)
 from ucgr.envs.spec import NAVIX_OBS
 
 
@@ -269,3 +269,68 @@ def cells_coding(codes, H: int, W: int, doors_open_close: bool = True) -> CellsC
         cells.append(tuple(sorted(ts)))
     as_tuples = lambda d: {t: tuple(sorted(v)) for t, v in d.items()}
     return CellsCoding(H, W, tuple(cells), as_tuples(colours), as_tuples(states), unique)
+
+
+#: MiniGrid's first-person view: 7 x 7 cells, the player in the middle of the bottom row, facing up
+VIEW_SIZE = 7
+
+
+def view_offsets(size: int = VIEW_SIZE) -> np.ndarray:
+    """(4, size * size - 1, 2): the (d_row, d_col) from the player of each cell of its view, for each
+    direction (``registry.DIRS``), in the view's row-major order (the farthest row first), the
+    player's own cell left out. Facing direction d, right is d + 1 (the planner's RIGHT)."""
+    out = []
+    for d in range(4):
+        (fr, fc), (rr, rc) = DIRS[d], DIRS[(d + 1) % 4]
+        out.append([(a * fr + b * rr, a * fc + b * rc)
+                    for a in range(size - 1, -1, -1) for b in range(-(size // 2), size // 2 + 1) if (a, b) != (0, 0)])
+    return np.asarray(out, np.int32)
+
+
+class ViewCoding:
+    """The first-person view (part of ``navix_obs="view"`` and ``"cells+view"``): what MiniGrid's
+    agents see, the 7 x 7 cells ahead of the player turned with it, each cell one-hot over the
+    values the task's cells take (from its :class:`CellsCoding`: a unit per tag but floor, the
+    colour and the state only for tags where they vary). A cell off the grid reads as wall. Unlike
+    MiniGrid, walls do not hide what is behind them: the view is a window, not a line of sight.
+
+    The same wall or door in front of the player is the same input in every layout and at every
+    cell, which the absolute map of ``cells`` codes separately per cell."""
+
+    def __init__(self, cells: CellsCoding, size: int = VIEW_SIZE):
+        self.H, self.W = cells.H, cells.W
+        tags = sorted(({t for ts in cells.tags for t in ts} - {TAG_PLAYER}) | {TAG_WALL})
+        self.tag_vals = np.asarray([t for t in tags if t != TAG_FLOOR], np.int32)
+        self.offsets = view_offsets(size)
+        chans = []
+        for values in (cells.colours, cells.states):
+            varied = [t for t in tags if len(values.get(t, ())) > 1]
+            vs = sorted({v for t in varied for v in values[t]})
+            chans.append((np.asarray(varied, np.int32), np.asarray(vs, np.int32)))
+        self.chans = tuple(chans)
+        per_cell = len(self.tag_vals) + sum(len(vs) for _, vs in self.chans)
+        self.n_units = per_cell * self.offsets.shape[1]
+
+    def seen(self, obs):
+        """The codes of the view's cells, ``(..., size * size - 1, 3)`` int32 (off the grid: wall)."""
+        H, W = self.H, self.W
+        g = cell_codes(obs, H, W)
+        idx = jnp.argmax(g[..., 0] == TAG_PLAYER, axis=-1)
+        d = jnp.take_along_axis(g[..., 2], idx[..., None], axis=-1)[..., 0]
+        off = jnp.asarray(self.offsets)[d]
+        r, c = idx[..., None] // W + off[..., 0], idx[..., None] % W + off[..., 1]
+        inside = (r >= 0) & (r < H) & (c >= 0) & (c < W)
+        cells = jnp.take_along_axis(g, jnp.where(inside, r * W + c, 0)[..., None], axis=-2)
+        return jnp.where(inside[..., None], cells, jnp.asarray([TAG_WALL, WALL_COLOUR, 0], jnp.int32))
+
+    def encode(self, obs):
+        """obs (..., H*W*3) -> (..., n_units) float32."""
+        v = self.seen(obs)
+        tag = v[..., 0]
+        parts = [tag[..., None] == jnp.asarray(self.tag_vals)]
+        for k, (varied, vs) in enumerate(self.chans, start=1):
+            if len(vs):
+                coded = jnp.any(tag[..., None] == jnp.asarray(varied), axis=-1, keepdims=True)
+                parts.append((v[..., k:k + 1] == jnp.asarray(vs)) & coded)
+        x = jnp.concatenate(parts, axis=-1).astype(jnp.float32)
+        return x.reshape(x.shape[:-2] + (-1,))

@@ -20,8 +20,9 @@ from ucgr.envs.base import Task
 from ucgr.envs.navix import draws
 from ucgr.envs.navix.build import BuiltTask, build_task
 from ucgr.envs.navix.dynamics import NavixState
-from ucgr.envs.navix.features import (OBS_CODINGS, CellsCoding, cell_codes, cell_onehot_goal, cells_coding,
-                                      compact_features, onehot_features, player_features, substate_decoder)
+from ucgr.envs.navix.features import (OBS_CODINGS, CellsCoding, ViewCoding, cell_codes, cell_onehot_goal,
+                                      cells_coding, compact_features, onehot_features, player_features,
+                                      substate_decoder)
 from ucgr.envs.navix.registry import (CHANNEL_MAX, GOAL_SPACES, NAVIX_GOAL_INPUTS, NAVIX_GOALS, NAVIX_LAYOUTS,
                                       NUM_ACTIONS, Substate, default_episode_length, family, lookup, navix_id)
 from ucgr.envs.spec import NAVIX_LAYOUT_DEFAULTS
@@ -40,7 +41,9 @@ def make_navix(name: str, goal: str = "substate", *, layout_seed: int = 0,
     ``episode_length`` defaults to MiniGrid's value for the task (docs/navix.md);
     ``obs_coding`` is what the networks see of the grid: ``"onehot"`` (:func:`onehot_features`),
     ``"onehot+player"`` (that and :func:`player_features`), ``"cells"`` (one-hot over the values
-    the task's cells can take, :func:`cells_coding_of`), ``"compact"`` (:func:`compact_features`)
+    the task's cells can take, :func:`cells_coding_of`), ``"view"`` (the first-person view,
+    :class:`~ucgr.envs.navix.features.ViewCoding`, beside the player's cell, direction, what it
+    holds and the doors it has opened), ``"cells+view"`` (both maps), ``"compact"`` (:func:`compact_features`)
     or ``"scaled"`` (the observation itself); ``goal_fields`` what a ``substate`` goal holds:
     ``"cell+held+doors"`` (the player's cell, what it holds, each door's open flag) or
     ``"cell+held"`` (without the doors, which success never compares); ``goal_input`` how the
@@ -56,7 +59,7 @@ def make_navix(name: str, goal: str = "substate", *, layout_seed: int = 0,
     space = _substate_space(built, decode, goal_fields) if goal == "substate" else _full_space(built, decode)
     episode_goal, solved = _evaluation_goal(built, space.goal_of, drawn)
     eval_set = solved[None].astype(np.float32)
-    features = _obs_features(built, obs_coding, name, int(layout_seed), drawn)
+    features = _obs_features(built, obs_coding, name, int(layout_seed), drawn, decode)
     return Task(
         name=name,
         goal_space=goal,
@@ -99,7 +102,7 @@ def _resolve_options(name, goal, layouts, obs_coding, goal_fields, goal_input, e
     goal_fields = goal_fields or NAVIX_LAYOUT_DEFAULTS["navix_goal"][int(drawn and goal == "substate")]
     if drawn and obs_coding == "compact":
         raise ValueError("obs_coding 'compact' leaves the walls out, so it codes one fixed map; with "
-                         "layouts='random' use 'onehot', 'onehot+player', 'cells' or 'scaled'")
+                         "layouts='random' use one of " + ", ".join(repr(o) for o in OBS_CODINGS if o != "compact"))
     if obs_coding not in OBS_CODINGS:
         raise ValueError(f"obs_coding must be one of {OBS_CODINGS}, got {obs_coding!r}")
     if goal not in GOAL_SPACES:
@@ -232,11 +235,19 @@ def cells_coding_of(name: str, layout_seed: int = 0, drawn: bool = True) -> Cell
     return cells_coding(codes, built.H, built.W)
 
 
-def _obs_features(built: BuiltTask, obs_coding: str, name: str, layout_seed: int, drawn: bool):
-    """The networks' input coding of an observation (None: the observation itself)."""
+def _obs_features(built: BuiltTask, obs_coding: str, name: str, layout_seed: int, drawn: bool, decode):
+    """The networks' input coding of an observation (None: the observation itself); ``decode`` the
+    task's substate decoder (what the player holds, the doors it has opened)."""
     H, W = built.H, built.W
     if obs_coding == "cells":
         return cells_coding_of(name, layout_seed, drawn).encode
+    if obs_coding in ("view", "cells+view"):
+        cells = cells_coding_of(name, layout_seed, drawn)
+        view = ViewCoding(cells)
+        held_doors = slice(Substate.HELD.start, None if built.door_cells else Substate.HELD.stop)
+        if obs_coding == "cells+view":
+            return lambda x: jnp.concatenate([cells.encode(x), view.encode(x)], -1)
+        return lambda x: jnp.concatenate([view.encode(x), player_features(x, H, W), decode(x)[..., held_doors]], -1)
     if obs_coding == "onehot":
         return lambda x: onehot_features(x, H, W)
     if obs_coding == "onehot+player":
