@@ -52,7 +52,7 @@ BAD = [
     (["train", "--actor-random-goals", "1.5"], "actor_random_goals must be <= 1"),
     (["train", "--infonce", "backward"], "'forward', 'symmetric'"),
     (["train", "--actor-logit-cap", "-1"], "actor_logit_cap must be >= 0"),
-    (["train", "--env", "navix-empty", "--navix-obs", "pixels"], "'onehot', 'onehot+player', 'cells', 'compact', 'scaled'"),
+    (["train", "--env", "navix-empty", "--navix-obs", "pixels"], "'onehot', 'onehot+player', 'cells', 'view', 'cells+view', 'compact', 'scaled'"),
     (["train", "--on-reach", "leave"], "'stay', 'explore', 'next'"),
     (["train", "--go-explore", "1.5"], "go_explore must be <= 1"),
     (["train", "--layout-seed", "2"], "only for Navix"),
