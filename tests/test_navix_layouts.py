@@ -324,7 +324,7 @@ def test_the_defaults_follow_the_layouts_and_an_explicit_setting_wins():
         r = resolve(validate(Config(**kw)), True)
         return r.navix_layouts, r.navix_obs, r.navix_goal
 
-    drawn_obs = "onehot"   # the README: "random: onehot, cell+held; fixed: compact, cell+held+doors"
+    drawn_obs = "view"   # the README: "random: view, cell+held; fixed: compact, cell+held+doors"
     assert got(env="navix-doorkey") == ("random", drawn_obs, "cell+held")
     assert got(env="navix-doorkey", navix_layouts="fixed") == ("fixed", "compact", "cell+held+doors")
     assert got(env="navix-empty") == ("random", "compact", "cell+held+doors")
@@ -349,6 +349,27 @@ def test_a_navix_run_saved_before_the_setting_reads_as_fixed():
         if saved_as:
             saved["navix_layouts"] = saved_as
         assert saved_config(saved).navix_layouts == want, (env, saved_as)
+
+
+def test_a_drawn_navix_run_saved_before_view_was_the_default_reads_as_onehot():
+    """Runs that left ``--navix-obs`` unset on drawn layouts ran with ``onehot`` until ``view`` became
+    the default: read without a recorded value they are ``onehot`` runs, with one the value it
+    records; a fixed map keeps ``compact``, and a run that set its input keeps it."""
+    from ucgr.runs.saved import effective_settings, saved_config
+
+    base = {k: v for k, v in Config(env="navix-doorkey").to_dict().items()}
+    cases = ((dict(base, navix_layouts="random"), "onehot"),
+             (dict(base, navix_layouts="random", resolved={"navix_obs": "view"}), "view"),
+             (dict(base, navix_layouts="random", resolved={"gamma": 0.9}), "onehot"),
+             (dict(base, navix_layouts="random", navix_obs="cells"), "cells"),
+             (dict(base, navix_layouts="fixed"), "compact"),
+             ({k: v for k, v in base.items() if k != "navix_layouts"}, "compact"),   # predates layouts: fixed
+             (dict(base, env="navix-empty", navix_layouts="random"), "compact"))
+    for saved, want in cases:
+        assert effective_settings(saved)["navix_obs"] == want, saved
+    old = saved_config(dict(base, navix_layouts="random"))
+    assert old.navix_obs == "onehot"                                   # a resume trains on as it did
+    assert resolve(validate(Config(env="navix-doorkey")), True).navix_obs == "view"
 
 
 def _cli(capsys, argv):

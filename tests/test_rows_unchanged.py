@@ -22,10 +22,11 @@ TINY = dict(num_envs=16, unroll_length=8, updates_per_round=2, batch_size=32, hi
 CASES = {
     "pointmaze-u/ucgr": Config(env="pointmaze-u", method="ucgr", prefill_steps=256, steps=256 + 2 * 2 * 128, **TINY),
     "pointmaze-u/mega": Config(env="pointmaze-u", method="mega", prefill_steps=256, steps=256 + 2 * 2 * 128, **TINY),
+    # recorded with the one-hot input, the drawn-layout default then
     "navix-doorkey/ucgr": Config(env="navix-doorkey", method="ucgr", prefill_steps=128, steps=128 + 2 * 2 * 128,
-                                 episode_length=12, **TINY),
+                                 episode_length=12, navix_obs="onehot", **TINY),
     "navix-doorkey/crl": Config(env="navix-doorkey", method="crl", prefill_steps=128, steps=128 + 2 * 2 * 128,
-                                episode_length=12, **TINY),
+                                episode_length=12, navix_obs="onehot", **TINY),
 }
 
 

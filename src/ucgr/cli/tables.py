@@ -45,15 +45,17 @@ _table_mode("final", tables.final_csv_table, "CSV...", "A row per task and goal 
 
 
 @table.command("summary")
-@click.option("--by", default=None, metavar="SETTING",
-              help="A row per value of this setting (runs may differ from the defaults in it alone), "
-                   "with a ucgr > crl column: e.g. navix_goal_input.")
+@click.option("--by", default=None, metavar="SETTING[,SETTING...]",
+              help="A row per value of these settings (runs may differ from the defaults in them alone), "
+                   "with a ucgr > crl column: e.g. navix_goal_input, or navix_obs for runs at an earlier default.")
 @click.argument("paths", nargs=-1, required=True, metavar="DIR...", type=click.Path(exists=True))
 def table_summary(by, paths):
     """The README's table: IQM and interval per method."""
-    if by is not None and by not in SETTINGS:
-        raise click.BadParameter(f"{by!r} is not a setting (ucgr train --help lists them)", param_hint="--by")
-    click.echo(verdicts.summary_table([Path(p) for p in paths], by=by))
+    names = tuple(by.split(",")) if by else None
+    for name in names or ():
+        if name not in SETTINGS:
+            raise click.BadParameter(f"{name!r} is not a setting (ucgr train --help lists them)", param_hint="--by")
+    click.echo(verdicts.summary_table([Path(p) for p in paths], by=names))
 
 
 _table_mode("claims", verdicts.claims_table, "DIR...", "The paper's claims and their verdicts, with intervals.")

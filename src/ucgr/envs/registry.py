@@ -176,7 +176,7 @@ def _check_layouts(spec: TaskSpec, o: TaskOptions, goal: str) -> None:
                               f"every reset of {spec.name} draws its own")
         if o.navix_obs == "compact":
             raise ConfigError("--navix-obs compact leaves the walls out, so it codes one fixed map; with "
-                              "--navix-layouts random use onehot, onehot+player, cells or scaled")
+                              "--navix-layouts random use " + ", ".join(o for o in NAVIX_OBS if o != "compact"))
 
 
 def options_for(name: str, goal: str = "substate", options: Optional[TaskOptions] = None) -> TaskOptions:

@@ -76,7 +76,7 @@ class TaskSpec:
 #: (one fixed map, a new map every episode). The compact input leaves the walls out, which only a
 #: fixed map allows; door flags do not carry across layouts. The drawn-map input's measurement is in
 #: docs/navix.md, "Layouts".
-NAVIX_LAYOUT_DEFAULTS = {"navix_obs": ("compact", "onehot"), "navix_goal": (NAVIX_GOALS[0], NAVIX_GOALS[1])}
+NAVIX_LAYOUT_DEFAULTS = {"navix_obs": ("compact", "view"), "navix_goal": (NAVIX_GOALS[0], NAVIX_GOALS[1])}
 
 
 @dataclass(frozen=True)

@@ -150,8 +150,8 @@ def _make(args, root=Path(".")):
     if args and args[0].lstrip("-") in _MODES:
         mode, rest = args[0].lstrip("-"), list(args[1:])
     by = None
-    if mode == "summary" and rest[:1] == ["--by"]:   # a row per value of one setting
-        by, rest = rest[1], rest[2:]
+    if mode == "summary" and rest[:1] == ["--by"]:   # a row per value of these settings
+        by, rest = tuple(rest[1].split(",")), rest[2:]
     paths = [root / a for a in rest]
     missing = [str(p) for p in paths if not p.exists()]
     if missing or not paths:

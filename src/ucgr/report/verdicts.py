@@ -83,18 +83,21 @@ def off_defaults(cell: Path) -> dict:
             if k not in skip and not any(k.startswith(o) for o in own) and v != today[k]}
 
 
-def finals(folders, by: str | None = None) -> dict:
+def finals(folders, by: str | tuple | None = None) -> dict:
     """{(task, goal, evaluation set, method): {"values", "steps", "seeds"}}: each seed's final success
-    from the run folders (pooled over disjoint seeds), at today's defaults. With ``by`` (a setting),
-    runs may differ from the defaults in that one setting: {its value: such a dict}.
+    from the run folders (pooled over disjoint seeds), at today's defaults. With ``by`` (a setting, or
+    a tuple of them), runs may differ from the defaults in those settings alone: {their values (a
+    tuple): such a dict}; a run at an earlier default is then a row of its own.
     crl is its cell trained on the set it is compared on."""
     runs = cells.find_runs(folders)
     if by is None:
         return _finals([r for r in runs if not off_defaults(r.path)])
+    by = (by,) if isinstance(by, str) else tuple(by)
     groups = {}
     for r in runs:
-        if set(off_defaults(r.path)) <= {by}:
-            groups.setdefault(saved_run.effective_settings(rundir.read_config(r.path))[by], []).append(r)
+        if set(off_defaults(r.path)) <= set(by):
+            mine = saved_run.effective_settings(rundir.read_config(r.path))
+            groups.setdefault(tuple(mine[b] for b in by), []).append(r)
     return {value: _finals(group) for value, group in groups.items()}
 
 
@@ -186,17 +189,18 @@ def claims_table(folders, claims=None) -> str:
 METHOD_COLUMNS = ("ucgr", "mega", "achieved", "crl")
 
 
-def summary_table(folders, by: str | None = None) -> str:
+def summary_table(folders, by: str | tuple | None = None) -> str:
     """Final success per task (IQM and its 95% interval over seeds) of each method at today's
     defaults, "—" for the interval of a cell under ``stats.MIN_SEEDS`` seeds, "not run" for a cell with
     no run; bold only where a method
     beats every other of its row (each comparison "reproduced" by ``stats.verdict``'s rule). With
-    ``by`` (a setting), a row per task and value of that setting, and a column judging Fig. 4's
-    comparison there, ``ucgr`` against ``crl``."""
-    groups = {None: finals(folders)} if by is None else finals(folders, by)
+    ``by`` (a setting, or a tuple of them), a row per task and value of those settings, and a column
+    judging Fig. 4's comparison there, ``ucgr`` against ``crl``."""
+    by = () if by is None else (by,) if isinstance(by, str) else tuple(by)
+    groups = {(): finals(folders)} if not by else finals(folders, by)
     panels = dict.fromkeys((t, g, es) for data in groups.values() for (t, g, es, _) in data)
     rows = [(*p, v) for p in panels for v in sorted(groups, key=str) if any(k[:3] == p for k in groups[v])]
-    head = ["task, set (steps per seed)", *((by,) if by else ()), *METHOD_COLUMNS, *(("ucgr > crl",) if by else ())]
+    head = ["task, set (steps per seed)", *by, *METHOD_COLUMNS, *(("ucgr > crl",) if by else ())]
     md = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for task, goal, es, value in rows:
         here = {m: groups[value][(task, goal, es, m)] for m in METHOD_COLUMNS if (task, goal, es, m) in groups[value]}
@@ -215,7 +219,7 @@ def summary_table(folders, by: str | None = None) -> str:
             row.append(_judged(here, "ucgr", "crl"))
         steps = {here[m]["steps"] for m in here}
         label = f"{task}" + (f", {goal}, {es}" if es != NAVIX_SET else "")
-        lead = [f"{label} ({'/'.join(_steps(s) for s in sorted(steps))})", *((str(value),) if by else ())]
+        lead = [f"{label} ({'/'.join(_steps(s) for s in sorted(steps))})", *(str(v) for v in value)]
         md.append("| " + " | ".join(lead + row) + " |")
     return "\n".join(md)
 

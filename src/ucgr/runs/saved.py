@@ -12,6 +12,7 @@ from ucgr.config.checks import from_dict, validate
 from ucgr.config.defaults import ACTION_SPACE_DEFAULTS, FAMILY_DEFAULTS, LAYOUT_DEFAULTS, resolve
 from ucgr.config.settings import EVAL_SETS, SETTINGS, Config
 from ucgr.envs import registry as _tasks
+from ucgr.envs.spec import NAVIX_LAYOUTS
 from ucgr.errors import ConfigError, closest
 from ucgr.runs.files import CONFIG, read_run
 
@@ -47,20 +48,32 @@ PREDATED_DISCRETE = {"sa_encoder": "concat", "actor_random_goals": 0.0}
 # Settings of Navix tasks whose first value was a behaviour kept since as a choice: a saved Navix run
 # without the key ran with this value (one fixed layout), not with today's default.
 PREDATED_NAVIX = {"navix_layouts": "fixed"}
+# Drawn-map defaults that changed: a Navix run on drawn layouts that left the setting unset, and whose
+# ``resolved`` block does not record the value it ran with, ran with this one (today: ``view``).
+DRAWN_BEFORE = {"navix_obs": "onehot"}
 
 # Settings that older runs saved and ucgr no longer has (MEGA's shared pool).
 RETIRED = ("mega_pool",)
 
 
-def with_defaults(saved: dict) -> dict:
+def with_defaults(saved: dict, recorded: dict | None = None) -> dict:
     """A run's saved settings with the ones it predates (added to ucgr later) at the value it ran
     with: their defaults, except ``PREDATED_DISCRETE`` for runs of a discrete-action task and
-    ``PREDATED_NAVIX`` for runs of a Navix task."""
+    ``PREDATED_NAVIX`` for runs of a Navix task; and, for a Navix run on drawn layouts, the unset
+    ``DRAWN_BEFORE`` settings its resolved block (``recorded``, else ``saved["resolved"]``) does
+    not record, at their value then."""
     out = {**Config().to_dict(), **saved}
-    if _tasks.is_discrete(str(saved.get("env", ""))):
+    out.pop("resolved", None)
+    env = str(saved.get("env", ""))
+    if _tasks.is_discrete(env):
         out.update({k: v for k, v in PREDATED_DISCRETE.items() if k not in saved})
-    if _tasks.family(str(saved.get("env", ""))) == "navix":
+    if _tasks.family(env) == "navix":
         out.update({k: v for k, v in PREDATED_NAVIX.items() if k not in saved})
+        recorded = saved.get("resolved") or {} if recorded is None else recorded
+        spec = _tasks.find(env)
+        drawn = spec is not None and spec.drawn_layouts and (out["navix_layouts"] or NAVIX_LAYOUTS[0]) == "random"
+        if drawn:
+            out.update({k: v for k, v in DRAWN_BEFORE.items() if out.get(k) is None and k not in recorded})
     return out
 
 
@@ -77,7 +90,7 @@ def effective_settings(saved: dict) -> dict:
     differ only in how a value was given (unset or set to its default) compare equal."""
     saved = {k: v for k, v in saved.items() if k != "seeds"}
     recorded = saved.pop("resolved", None) or {}
-    full = with_defaults(saved)
+    full = with_defaults(saved, recorded)
     try:
         today = resolve(saved_config(saved), _tasks.is_discrete(str(saved.get("env", "")))).to_dict()
     except ConfigError:   # a setting this build does not know: the saved values as they are

@@ -60,6 +60,7 @@ class Trainer:
         self.watch = diagnostics.Watch(task, self.strategy, self.eval_sets)
         # Where the run is sharded over devices (parallel.placement): pins each batch to the device axis.
         self.constrain_batch = constrain_batch or (lambda batch: batch)
+        self._metrics_like = None   # the update's metric shapes, traced once (fresh() is traced often)
 
     # ------------------------------------------------------------------ helpers
     def _reset(self, key, n: int):
@@ -74,9 +75,12 @@ class Trainer:
         return self.constrain_batch(replay.sample(buffer, key, self.cfg.batch_size, self.cfg.gamma))
 
     def _update_metrics_like(self, learner_state, buffer, key):
-        """The shapes of the metrics one update returns (what the monitor sums)."""
-        return jax.eval_shape(lambda ls, b, k: self.learner.update(ls, self._sample(b, k), k)[1],
-                              learner_state, buffer, key)
+        """The shapes of the metrics one update returns (what the monitor sums), traced on the first
+        call only: they are the same for every state of one configuration."""
+        if self._metrics_like is None:
+            self._metrics_like = jax.eval_shape(lambda ls, b, k: self.learner.update(ls, self._sample(b, k), k)[1],
+                                                learner_state, buffer, key)
+        return self._metrics_like
 
     # ------------------------------------------------------------------ acting
     def rollout(self, st: State, pending, key, learning) -> State:
