@@ -87,8 +87,9 @@ def test_mega_learns_navix_empty(tmp_path, user_environ):
 def test_crl_learns_doorkey_5x5_on_layouts_it_never_saw(tmp_path, user_environ):
     """`crl` on navix-doorkey-5x5 with a new layout every episode (the default), three seeds vmapped at
     the defaults, 600k steps per seed: at least two end at success >= 0.9 on evaluation layouts drawn
-    from keys no training episode used. Measured: 1.00 for all three from 502k steps on; at 407k two
-    of three (1.00, 1.00, 0.73); at 311k none (0.80, 0.64, 0.61)."""
+    from keys no training episode used. Measured with the one-hot input, the default before
+    ``view``: 1.00 for all three from 502k steps on; at 407k two of three (1.00, 1.00, 0.73); at
+    311k none (0.80, 0.64, 0.61)."""
     rows = train(tmp_path, user_environ, seeds=3, env="navix-doorkey-5x5", method="crl", steps=600_000,
                  num_evals=6, eval_episodes=64)
     last = {r["seed"]: r["easy/success"] for r in rows if r["eval"] == 6}
