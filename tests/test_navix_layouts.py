@@ -173,7 +173,8 @@ def test_the_view_is_the_grid_turned_with_the_player(solved, name):
     grid, walled round, turned so that the player faces up, the player in the middle of the bottom
     row (a reference built by rotating the grid, not from the coding's offsets), on every state of
     the cells test. Each view cell has one tag unit set or none (floor), and a door's state units
-    read its state; after the view come the player's row, column, direction and what it holds."""
+    read its state; after the view come the player's row, column, direction and what it holds.
+    ``cells+view`` is the ``cells`` map followed by the view."""
     from ucgr.envs.navix.build import build_task
     from ucgr.envs.navix.features import VIEW_SIZE, ViewCoding, cell_codes, player_features
     from ucgr.envs.navix.registry import TAG_DOOR, TAG_FLOOR, WALL_COLOUR
@@ -217,6 +218,9 @@ def test_the_view_is_the_grid_turned_with_the_player(solved, name):
         np.testing.assert_array_equal(np.asarray(vs)[cells[..., at:at + len(vs)].argmax(-1)][door], ref[..., 2][door])
     np.testing.assert_array_equal(x[:, view.n_units:view.n_units + H + W + 4],
                                   np.asarray(player_features(jnp.asarray(every), H, W)))
+    both = np.asarray(jax.jit(envs.make(name, navix_obs="cells+view").obs_features)(jnp.asarray(every)))
+    cells_x = np.asarray(jax.jit(envs.make(name, navix_obs="cells").obs_features)(jnp.asarray(every)))
+    np.testing.assert_array_equal(both, np.concatenate([cells_x, x[:, :view.n_units]], -1))   # cells+view: both maps
 
 
 def test_doorkey_full_goals_and_door_flags_mean_the_same_in_every_layout():
