@@ -179,8 +179,8 @@ def test_the_readme_summary_shows_only_runs_at_todays_defaults(tmp_path):
 
 def test_the_summary_by_a_setting_gives_a_row_per_value_and_refuses_other_changes(tmp_path):
     """``--summary --by SETTING``: runs off the defaults in that one setting get their own row (with
-    the ucgr > crl column); a run off the defaults in any other setting is left out; a name that is
-    not a setting is one line and exit 2."""
+    the ucgr > crl column); a run off the defaults in any other setting is left out, unless ``--by``
+    names it too (``gamma,batch_size``); a name that is not a setting is one line and exit 2."""
     import json
     import shutil
 
@@ -204,6 +204,13 @@ def test_the_summary_by_a_setting_gives_a_row_per_value_and_refuses_other_change
     assert "0.5" not in {ln.split("|")[2].strip() for ln in verdicts.summary_table([tmp_path], by="gamma").splitlines()[2:]}
     marker = _frontier_table()._make(["--summary", "--by", "gamma", str(tmp_path)])   # as a page's marker reads
     assert marker.splitlines()[0] == lines[0]
+    # several settings: a run off the defaults in those alone is a row of its values (an earlier default)
+    two = verdicts.summary_table([tmp_path], by=("gamma", "batch_size")).splitlines()
+    assert [c.strip() for c in two[0].split("|")[2:4]] == ["gamma", "batch_size"]
+    assert {tuple(c.strip() for c in ln.split("|")[2:4]) for ln in two[2:]} == {("0.5", "64"), ("0.99", "256")}
+    assert _frontier_table()._make(["--summary", "--by", "gamma,batch_size", str(tmp_path)]) == "\n".join(two)
+    out = CliRunner().invoke(cli, ["table", "summary", "--by", "gamma,batch_size", str(tmp_path)])
+    assert out.exit_code == 0 and out.output.strip() == "\n".join(two)
     out = CliRunner().invoke(cli, ["table", "summary", "--by", "nope", str(tmp_path)])
     assert out.exit_code == 2 and "'nope' is not a setting" in out.output
 

@@ -118,6 +118,19 @@ def test_the_scripted_planner_solves_every_draw_in_the_real_dynamics(tasks, solv
 DRAWN = [n for n in MAIN_TASKS if n != "navix-empty"] + ["navix-doorkey-5x5"]
 
 
+@pytest.fixture(scope="module")
+def every_state(solved):
+    """``_every_state`` per task, computed once for the codings' tests (the states do not depend on
+    what the networks see of them)."""
+    cache = {}
+
+    def get(name):
+        if name not in cache:
+            cache[name] = _every_state(envs.make(name), solved(name))
+        return cache[name]
+    return get
+
+
 def _every_state(t, solved_draws):
     """The observations of 256 draws (``solved_draws``: ``solved(name)``), every state along their
     scripted solutions, then 16 random actions on from each end (drops included): (n, obs_dim)."""
@@ -144,7 +157,7 @@ def _every_state(t, solved_draws):
 
 
 @pytest.mark.parametrize("name", DRAWN)
-def test_the_cells_coding_is_invertible_on_256_draws_and_the_states_after_them(solved, name):
+def test_the_cells_coding_is_invertible_on_256_draws_and_the_states_after_them(every_state, name):
     """``--navix-obs cells`` carries what ``onehot`` does: every cell's tag, colour and state is
     recovered from it, on 256 draws (other keys than the coding read its value sets from) and every
     state along their scripted solutions (the player moved and turned, the key picked up, doors
@@ -157,7 +170,7 @@ def test_the_cells_coding_is_invertible_on_256_draws_and_the_states_after_them(s
     t = envs.make(name, navix_obs="cells")
     built, coding = build_task(name, 0), cells_coding_of(name, 0, True)
     H, W = built.H, built.W
-    every = _every_state(t, solved(name))
+    every = every_state(name)
     x = np.asarray(jax.jit(t.obs_features)(jnp.asarray(every)))
     assert x.shape == (len(every), coding.n_units) and set(np.unique(x)) <= {0.0, 1.0}
     np.testing.assert_array_equal(coding.decode(x), cell_codes(every, H, W, np))
@@ -168,7 +181,7 @@ def test_the_cells_coding_is_invertible_on_256_draws_and_the_states_after_them(s
 
 
 @pytest.mark.parametrize("name", DRAWN)
-def test_the_view_is_the_grid_turned_with_the_player(solved, name):
+def test_the_view_is_the_grid_turned_with_the_player(every_state, name):
     """``--navix-obs view`` shows the 7 x 7 cells ahead of the player as MiniGrid draws them: the
     grid, walled round, turned so that the player faces up, the player in the middle of the bottom
     row (a reference built by rotating the grid, not from the coding's offsets), on every state of
@@ -183,7 +196,7 @@ def test_the_view_is_the_grid_turned_with_the_player(solved, name):
     t = envs.make(name, navix_obs="view")
     built, view = build_task(name, 0), ViewCoding(cells_coding_of(name, 0, True))
     H, W, V = built.H, built.W, VIEW_SIZE
-    every = _every_state(t, solved(name))[::7]
+    every = every_state(name)[::7]
     codes = cell_codes(every, H, W, np).reshape(-1, H, W, 3)
     ref = []
     for g in codes:

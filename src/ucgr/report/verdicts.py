@@ -200,7 +200,8 @@ def summary_table(folders, by: str | tuple | None = None) -> str:
     groups = {(): finals(folders)} if not by else finals(folders, by)
     panels = dict.fromkeys((t, g, es) for data in groups.values() for (t, g, es, _) in data)
     rows = [(*p, v) for p in panels for v in sorted(groups, key=str) if any(k[:3] == p for k in groups[v])]
-    head = ["task, set (steps per seed)", *by, *METHOD_COLUMNS, *(("ucgr > crl",) if by else ())]
+    shown = [i for i, b in enumerate(by) if b != "steps"]   # the label says the steps
+    head = ["task, set (steps per seed)", *(by[i] for i in shown), *METHOD_COLUMNS, *(("ucgr > crl",) if by else ())]
     md = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for task, goal, es, value in rows:
         here = {m: groups[value][(task, goal, es, m)] for m in METHOD_COLUMNS if (task, goal, es, m) in groups[value]}
@@ -219,7 +220,7 @@ def summary_table(folders, by: str | tuple | None = None) -> str:
             row.append(_judged(here, "ucgr", "crl"))
         steps = {here[m]["steps"] for m in here}
         label = f"{task}" + (f", {goal}, {es}" if es != NAVIX_SET else "")
-        lead = [f"{label} ({'/'.join(_steps(s) for s in sorted(steps))})", *(str(v) for v in value)]
+        lead = [f"{label} ({'/'.join(_steps(s) for s in sorted(steps))})", *(str(value[i]) for i in shown)]
         md.append("| " + " | ".join(lead + row) + " |")
     return "\n".join(md)
 
