@@ -386,6 +386,8 @@ def test_a_drawn_navix_run_saved_before_view_was_the_default_reads_as_onehot():
         assert effective_settings(saved)["navix_obs"] == want, saved
     old = saved_config(dict(base, navix_layouts="random"))
     assert old.navix_obs == "onehot"                                   # a resume trains on as it did
+    new = saved_config(dict(base, navix_layouts="random", resolved={"navix_obs": "view"}))   # as read_run gives it
+    assert resolve(validate(new), True).navix_obs == "view"
     assert resolve(validate(Config(env="navix-doorkey")), True).navix_obs == "view"
 
 

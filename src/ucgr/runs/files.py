@@ -36,11 +36,11 @@ def read_config(run_dir) -> dict | None:
 
 def read_run(run_dir) -> tuple[dict, list] | None:
     """A run directory's saved settings (``config.json`` without its ``seeds`` entry) and its seeds;
-    None where there is no ``config.json``."""
+    None where there is no ``config.json``. The ``resolved`` block (what the run's unset settings
+    resolved to) stays in, under its name: ``saved.with_defaults`` reads it and leaves it out."""
     saved = read_config(run_dir)
     if saved is None:
         return None
-    saved.pop("resolved", None)   # written for the reader (resolved_summary), not a setting
     seeds = saved.pop("seeds", [saved.get("seed", 0)])
     return saved, seeds
 

@@ -61,7 +61,7 @@ def with_defaults(saved: dict, recorded: dict | None = None) -> dict:
     with: their defaults, except ``PREDATED_DISCRETE`` for runs of a discrete-action task and
     ``PREDATED_NAVIX`` for runs of a Navix task; and, for a Navix run on drawn layouts, the unset
     ``DRAWN_BEFORE`` settings its resolved block (``recorded``, else ``saved["resolved"]``) does
-    not record, at their value then."""
+    not record, at their value then. The block itself is no setting and is left out."""
     out = {**Config().to_dict(), **saved}
     out.pop("resolved", None)
     env = str(saved.get("env", ""))
@@ -69,7 +69,7 @@ def with_defaults(saved: dict, recorded: dict | None = None) -> dict:
         out.update({k: v for k, v in PREDATED_DISCRETE.items() if k not in saved})
     if _tasks.family(env) == "navix":
         out.update({k: v for k, v in PREDATED_NAVIX.items() if k not in saved})
-        recorded = saved.get("resolved") or {} if recorded is None else recorded
+        recorded = (saved.get("resolved") or {}) if recorded is None else recorded
         spec = _tasks.find(env)
         drawn = spec is not None and spec.drawn_layouts and (out["navix_layouts"] or NAVIX_LAYOUTS[0]) == "random"
         if drawn:
