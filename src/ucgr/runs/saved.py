@@ -56,12 +56,12 @@ DRAWN_BEFORE = {"navix_obs": "onehot"}
 RETIRED = ("mega_pool",)
 
 
-def with_defaults(saved: dict, recorded: dict | None = None) -> dict:
+def with_defaults(saved: dict) -> dict:
     """A run's saved settings with the ones it predates (added to ucgr later) at the value it ran
     with: their defaults, except ``PREDATED_DISCRETE`` for runs of a discrete-action task and
     ``PREDATED_NAVIX`` for runs of a Navix task; and, for a Navix run on drawn layouts, the unset
-    ``DRAWN_BEFORE`` settings its resolved block (``recorded``, else ``saved["resolved"]``) does
-    not record, at their value then. The block itself is no setting and is left out."""
+    ``DRAWN_BEFORE`` settings its ``resolved`` block does not record, at their value then. The
+    block itself is no setting and is left out."""
     out = {**Config().to_dict(), **saved}
     out.pop("resolved", None)
     env = str(saved.get("env", ""))
@@ -69,7 +69,7 @@ def with_defaults(saved: dict, recorded: dict | None = None) -> dict:
         out.update({k: v for k, v in PREDATED_DISCRETE.items() if k not in saved})
     if _tasks.family(env) == "navix":
         out.update({k: v for k, v in PREDATED_NAVIX.items() if k not in saved})
-        recorded = (saved.get("resolved") or {}) if recorded is None else recorded
+        recorded = saved.get("resolved") or {}
         spec = _tasks.find(env)
         drawn = spec is not None and spec.drawn_layouts and (out["navix_layouts"] or NAVIX_LAYOUTS[0]) == "random"
         if drawn:
@@ -89,8 +89,8 @@ def effective_settings(saved: dict) -> dict:
     from the run's own ``resolved`` block where it has one, else as ucgr resolves it today. Runs that
     differ only in how a value was given (unset or set to its default) compare equal."""
     saved = {k: v for k, v in saved.items() if k != "seeds"}
-    recorded = saved.pop("resolved", None) or {}
-    full = with_defaults(saved, recorded)
+    recorded = saved.get("resolved") or {}
+    full = with_defaults(saved)
     try:
         today = resolve(saved_config(saved), _tasks.is_discrete(str(saved.get("env", "")))).to_dict()
     except ConfigError:   # a setting this build does not know: the saved values as they are
