@@ -166,10 +166,19 @@ def test_signal_between_evaluations_then_resume_equals_the_run_in_one_go(sig, re
     assert q >= 1 and 1 <= e < SIG["num_evals"], name
     assert {r["eval"] for r in _rows(d)} == set(range(1, e + 1))
     assert _names(d)[-1] == name and m.group(4) == str(d)
+    from ucgr.runs import checkpoint as ckpt
+
+    # The wall time counts on across the stop: the checkpoint keeps the run's seconds up to it.
+    stopped_at = ckpt.saved_wall_time(d / "checkpoints" / name)
+    before = [json.loads(line)["wall_time"] for line in (d / "metrics.jsonl").read_text().splitlines()]
+    assert stopped_at > max(before)
     capsys.readouterr()
     _train("--resume", str(d))
     assert f"resumed from {name}: evaluation {e}, chunk {q}" in capsys.readouterr().out
     assert _rows(d) == _rows(reference)
+    after = [json.loads(line) for line in (d / "metrics.jsonl").read_text().splitlines()]
+    assert min(r["wall_time"] for r in after if r["eval"] > e) > stopped_at
+    assert round(json.loads((d / "summary.json").read_text())["wall_time"], 3) == max(r["wall_time"] for r in after)
 
 
 # Slow (three runs compiled with XLA's optimisations on, as a user's are): the tests above compile quickly.
@@ -472,8 +481,8 @@ def test_checkpoint_settings_and_allow_change(reference, tmp_path, monkeypatch, 
     assert _exit_code("--resume", str(d), "--keep-checkpoints", "1", "--allow-change", "keep_checkpoint") == 2
     assert "--allow-change: unknown setting 'keep_checkpoint'" in capsys.readouterr().err
     saved, real_save = [], ckpt.save
-    monkeypatch.setattr(ckpt, "save", lambda ckdir, carry, e, q, keep: saved.append((e, q, keep)) or
-                        real_save(ckdir, carry, e, q, keep))
+    monkeypatch.setattr(ckpt, "save", lambda ckdir, carry, e, q, keep, *rest: saved.append((e, q, keep)) or
+                        real_save(ckdir, carry, e, q, keep, *rest))
     _train("--resume", str(d), "--keep-checkpoints", "1", "--checkpoint-every", "3",
            "--allow-change", "keep_checkpoints,checkpoint-every")
     assert saved == [(3, 0, 1), (6, 0, 1)]   # every 3rd evaluation (and the last)

@@ -45,11 +45,11 @@ class Interrupted(Fault):
 class StopRequested(Interrupted):
     """A signal asked the run to stop after chunk ``chunk`` of evaluation interval ``evaluation``:
     raised by the chunk loop with the ``state`` there; the run folder writes its checkpoint and
-    reports an ``Interrupted`` that says how to resume."""
+    reports an ``Interrupted`` that says how to resume. ``wall_time``: the run's seconds so far."""
 
-    def __init__(self, state, evaluation: int, chunk: int):
+    def __init__(self, state, evaluation: int, chunk: int, wall_time: float = 0.0):
         super().__init__("interrupted")
-        self.state, self.evaluation, self.chunk = state, evaluation, chunk
+        self.state, self.evaluation, self.chunk, self.wall_time = state, evaluation, chunk, wall_time
 
 
 def closest(name: str, options) -> str:

@@ -217,9 +217,10 @@ def remove_partial(ckdir: Path) -> None:
             p.unlink(missing_ok=True)
 
 
-def save(ckdir: Path, carry, evals: int, chunks: int, keep: int) -> Path:
+def save(ckdir: Path, carry, evals: int, chunks: int, keep: int, wall_time: float = 0.0) -> Path:
     """Write a checkpoint, then remove all but the newest ``keep``. On failure (a full disk, ...) raises
-    WriteError and leaves the earlier checkpoints as they were, with no partial file."""
+    WriteError and leaves the earlier checkpoints as they were, with no partial file. ``wall_time``:
+    the run's seconds up to here, every start before this one included, so a resume counts on from it."""
     import shutil
 
     ckdir = Path(ckdir)
@@ -233,7 +234,7 @@ def save(ckdir: Path, carry, evals: int, chunks: int, keep: int) -> Path:
         raise WriteError(_errno.ENOSPC, os.strerror(_errno.ENOSPC), path, need)
     try:
         with open(tmp, "wb") as f:
-            np.savez(f, evals=evals, chunks=chunks, **entries)
+            np.savez(f, evals=evals, chunks=chunks, wall_time=wall_time, **entries)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
@@ -294,6 +295,12 @@ def load_latest(ckdir: Path, like):
             leaves.append(jax.numpy.asarray(x, dtype=s.dtype))
         evals, chunks = int(z["evals"]), int(z["chunks"])
     return jax.tree.unflatten(treedef, leaves), evals, chunks, path
+
+
+def saved_wall_time(path: Path) -> float | None:
+    """The run's wall time when checkpoint ``path`` was written; None for one written before it was kept."""
+    with np.load(path) as z:
+        return float(z["wall_time"]) if "wall_time" in z.files else None
 
 
 class StopOnSignal:

@@ -73,6 +73,7 @@ class Start(NamedTuple):
     evaluation: int = 0
     chunk: int = 0
     checkpoint: Path | None = None
+    wall_time: float = 0.0   # the run's seconds before this start (its earlier starts')
 
 
 class Write(NamedTuple):
@@ -112,7 +113,7 @@ class RunFolder:
         if isinstance(e, StopRequested):
             self.writing = Write("the checkpoint at the stop", self.ckdir)
             try:
-                path = ckpt.save(self.ckdir, e.state, e.evaluation, e.chunk, self.keep)
+                path = ckpt.save(self.ckdir, e.state, e.evaluation, e.chunk, self.keep, e.wall_time)
             except OSError as err:
                 self._no_space(err)
                 raise
@@ -175,7 +176,11 @@ class RunFolder:
             f.write(json.dumps({"checkpoint": found.name, "eval": e0, "chunk": q0, "changed": changed or {},
                                 "time": _dt.datetime.now().isoformat(timespec="seconds")}) + "\n")
         self.writing = None
-        return Start(resolved, [r for r in rows if r["eval"] <= e0], state, e0, q0, found)
+        kept = [r for r in rows if r["eval"] <= e0]
+        # A checkpoint written before it kept the wall time: the last kept row's (a lower bound).
+        before = ckpt.saved_wall_time(found)
+        before = before if before is not None else (kept[-1]["wall_time"] if kept else 0.0)
+        return Start(resolved, kept, state, e0, q0, found, before)
 
     def evaluated(self, rows: list[dict], evaluation: int, trainer, picture, state, final: dict | None = None
                   ) -> Path | None:
@@ -199,7 +204,7 @@ class RunFolder:
             (self.path / "summary.json").write_text(json.dumps(final, indent=2) + "\n")
         if state is not None:
             self.writing = Write(f"checkpoint {ckpt.checkpoint_name(evaluation, 0)}", self.ckdir)
-            ckpt.save(self.ckdir, state, evaluation, 0, self.keep)
+            ckpt.save(self.ckdir, state, evaluation, 0, self.keep, rows[0]["wall_time"])
         frame = None
         if trainer.task.layout is not None:
             # matplotlib, imported by a run that draws frames only (kept off the CLI's start-up and sweep planning)

@@ -117,8 +117,10 @@ def check_position(state, name: str, rounds: int, steps_per_round: int) -> None:
 
 @dataclass
 class Clock:
-    """When the first update came (compilation included) and the training rate since, chunk by chunk."""
+    """When the first update came (compilation included) and the training rate since, chunk by chunk;
+    the run's wall time, ``before`` (its earlier starts' seconds, on a resume) included."""
     t_start: float
+    before: float = 0.0
     first_update: float | None = None
     train_time: float = 0.0
     trained_steps: int = 0
@@ -129,6 +131,9 @@ class Clock:
         else:
             self.train_time += seconds
             self.trained_steps += steps
+
+    def wall_time(self) -> float:
+        return self.before + time.perf_counter() - self.t_start
 
     @property
     def sps(self) -> float:
@@ -180,7 +185,7 @@ def interval(pieces, state, evaluation: int, first_round: int, bounds, q_first: 
         if stop.at_once:   # a second signal whose KeyboardInterrupt was lost (raised in a callback)
             raise KeyboardInterrupt
         if stop.requested:
-            raise StopRequested(state, evaluation, q + 1)
+            raise StopRequested(state, evaluation, q + 1, clock.wall_time())
     return state
 
 
@@ -245,7 +250,7 @@ def _run(cfg, seeds, progress, run_dir, resume, stop, progress_fn) -> RunResult:
             log.info(folder.disk_line)
             if resume:
                 log.info(f"resumed from {begun.checkpoint.name}: evaluation {e0}, chunk {q0}")
-            clock = Clock(t_start)
+            clock = Clock(t_start, begun.wall_time)
             for e in range(e0, cfg.num_evals):
                 state = interval(pieces, state, e, e * trainer.rounds_per_eval, bounds, q0 if e == e0 else 0,
                                  cfg.steps_per_round * len(seeds), clock, bar, stop)
@@ -253,7 +258,7 @@ def _run(cfg, seeds, progress, run_dir, resume, stop, progress_fn) -> RunResult:
                 state, metrics, picture = pieces.evaluate(state)
                 metrics, picture = jax.device_get(metrics), jax.device_get(picture)
                 steps, last = int(metrics["env_steps"][0]), e + 1 == cfg.num_evals
-                result.wall_time = time.perf_counter() - t_start
+                result.wall_time = clock.wall_time()
                 rows = [{"seed": s, "eval": e + 1, "env_steps": steps, "wall_time": round(result.wall_time, 3),
                          "steps_per_sec": round(clock.sps, 1), **{k: float(v[i]) for k, v in metrics.items()
                                                                   if k != "env_steps"}} for i, s in enumerate(seeds)]
